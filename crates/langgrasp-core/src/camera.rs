@@ -403,6 +403,9 @@ pub struct RgbdFrame {
     /// Camera-to-world extrinsics: maps camera-frame points to the world
     /// (robot base) frame, whose `z` points up against gravity.
     pub camera_to_world: Isometry3<f32>,
+    /// Ground-truth label maps, when the frame comes from a simulator or a
+    /// labelled recording (see [`RgbdFrame::with_ground_truth`]).
+    pub ground_truth: Option<std::sync::Arc<crate::labels::GroundTruth>>,
 }
 
 impl RgbdFrame {
@@ -447,7 +450,24 @@ impl RgbdFrame {
             depth,
             intrinsics,
             camera_to_world,
+            ground_truth: None,
         })
+    }
+
+    /// Attaches ground-truth labels of the same size.
+    pub fn with_ground_truth(mut self, gt: crate::labels::GroundTruth) -> Result<Self> {
+        gt.validate()?;
+        if (gt.width, gt.height) != (self.intrinsics.width, self.intrinsics.height) {
+            return Err(Error::SizeMismatch {
+                what: "ground truth".into(),
+                expected_width: self.intrinsics.width,
+                expected_height: self.intrinsics.height,
+                got_width: gt.width,
+                got_height: gt.height,
+            });
+        }
+        self.ground_truth = Some(std::sync::Arc::new(gt));
+        Ok(self)
     }
 
     /// Loads a recorded frame: colour PNG, 16-bit depth PNG and the intrinsics

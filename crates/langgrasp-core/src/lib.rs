@@ -20,6 +20,7 @@
 //! records the commands it is sent.
 
 pub mod arm;
+pub mod calibration;
 pub mod camera;
 pub mod capture;
 pub mod catalog;
@@ -30,6 +31,8 @@ pub mod error;
 pub mod grasp;
 pub mod gripper;
 pub mod intent;
+pub mod jsonlines_arm;
+pub mod labels;
 pub mod localize;
 pub mod mask;
 pub mod pipeline;
@@ -48,6 +51,7 @@ pub use error::{BoxError, Error, Result, Stage};
 pub use grasp::{Grasp, GraspTarget};
 pub use gripper::{Gripper, GripperBox, GripperBoxes};
 pub use intent::IntentParser;
+pub use labels::{GroundTruth, InstanceLabel, PartLabel};
 pub use localize::{Localization, Localizer};
 pub use mask::{Mask, PixelBox};
 pub use pipeline::{LangGrasp, LangGraspBuilder, PipelineConfig, PipelineEvent};

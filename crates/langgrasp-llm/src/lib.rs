@@ -1,1 +1,15 @@
-//! placeholder
+//! # langgrasp-llm
+//!
+//! The paper's perception-and-inference module: [`chat::ChatIntentParser`]
+//! over any OpenAI-compatible chat-completions endpoint,
+//! [`commonsense::CommonsenseParser`] (the offline embedded default), the
+//! fine-tuning dataset builder and the SU/SO/IG/CQ evaluation harness of
+//! `spec/intent-benchmark.md`.
+
+pub mod chat;
+pub mod commonsense;
+pub mod error;
+pub mod finetune;
+pub mod harness;
+
+pub use error::LlmError;

@@ -1,0 +1,1 @@
+//! Hand-eye calibration (AX = XB). Being written.

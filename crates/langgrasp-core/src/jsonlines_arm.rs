@@ -1,0 +1,1 @@
+//! A JSON-lines bridge to any real arm driver. Being written.
