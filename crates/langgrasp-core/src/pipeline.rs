@@ -1,5 +1,921 @@
-//! The pipeline (placeholder while written).
-pub struct LangGrasp;
-pub struct LangGraspBuilder;
-pub struct PipelineConfig;
-pub struct PipelineEvent;
+//! The LangGrasp pipeline: dialogue → plan → (segment → localize → detect →
+//! arm) per step.
+//!
+//! ```text
+//!   user ─┐                        ┌─ detect:   capture → segment → localize
+//!         ▼                        │
+//!   IntentParser ── Plan ── validate ── grasp:    … → detect grasps → safety → arm
+//!         ▲   (questions)          │
+//!         └── answers              ├─ place:    locate destination → safety → arm
+//!                                  └─ handover: orient free part to user → safety → arm
+//! ```
+//!
+//! The pipeline never panics; every failure is a [`StepFailure`] typed by
+//! [`Stage`], and no pose reaches the arm unless it came from the grasp
+//! detector (or was derived from a detected grasp and a validated
+//! destination) and passed the [`Workspace`] check.
+
+use crate::arm::{ArmBackend, ArmCommand, ArmReport, Motion, Workspace};
+use crate::camera::RgbdFrame;
+use crate::capture::FrameSource;
+use crate::catalog::Place;
+use crate::detect::{GraspDetector, GraspIntent, GraspPurpose};
+use crate::dialogue::{Dialogue, ParserReply, SceneContext};
+use crate::error::{Error, Result, Stage};
+use crate::grasp::{Grasp, GraspTarget};
+use crate::intent::IntentParser;
+use crate::localize::{Localization, Localizer};
+use crate::plan::{Action, Destination, Plan, Step, Target};
+use crate::segment::{PartSegmenter, Segment, SegmentQuery};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Where the named places of a plan are, in the world frame (metres).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaceTargets {
+    /// Where items put on the `table` go (a free spot on the table top).
+    pub table_m: [f32; 3],
+    /// Where items put in the `cabinet` go (a free spot on a shelf), if any.
+    pub cabinet_m: Option<[f32; 3]>,
+    /// Where the user's hand is for a handover.
+    pub user_m: [f32; 3],
+}
+
+impl Default for PlaceTargets {
+    fn default() -> Self {
+        PlaceTargets {
+            table_m: [0.35, -0.25, 0.0],
+            cabinet_m: None,
+            user_m: [0.45, 0.45, 0.25],
+        }
+    }
+}
+
+/// Settings of the pipeline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    /// Most clarifying questions before giving up.
+    pub max_questions: usize,
+    /// How many ranked grasps to keep in a step's report.
+    pub top_k: usize,
+    /// Lift height after a grasp.
+    pub lift_m: f32,
+    /// Height above a destination surface at which a held item is released.
+    pub place_clearance_m: f32,
+    /// Speed and force of every motion.
+    pub motion: Motion,
+    /// The pipeline's own workspace (checked before anything is sent; the
+    /// arm checks its own as well).
+    pub workspace: Workspace,
+    /// Where named places are.
+    pub places: PlaceTargets,
+    /// Fall back from a part to the whole object when the part is not found.
+    pub part_fallback: bool,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            max_questions: 3,
+            top_k: 5,
+            lift_m: 0.10,
+            place_clearance_m: 0.02,
+            motion: Motion::default(),
+            workspace: Workspace::default(),
+            places: PlaceTargets::default(),
+            part_fallback: true,
+        }
+    }
+}
+
+/// Something the pipeline did, for progress displays and logs.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum PipelineEvent {
+    /// The parser asked a question.
+    Question(String),
+    /// The user answered.
+    Answer(String),
+    /// The parser declined.
+    Declined(String),
+    /// A validated plan.
+    Plan(Plan),
+    /// A step started.
+    StepStarted {
+        /// Step number.
+        step: u32,
+        /// Its action.
+        action: Action,
+        /// Its target.
+        target: Target,
+    },
+    /// Segmentation found instances.
+    Segmented {
+        /// Step number.
+        step: u32,
+        /// Instances found.
+        instances: usize,
+        /// Whether the mask is the whole object instead of the part.
+        part_fallback: bool,
+    },
+    /// Localization produced a region.
+    Localized {
+        /// Step number.
+        step: u32,
+        /// Region points.
+        region_points: usize,
+        /// Context points.
+        context_points: usize,
+    },
+    /// Grasp detection finished.
+    GraspsDetected {
+        /// Step number.
+        step: u32,
+        /// Grasps found.
+        count: usize,
+    },
+    /// A command is being sent to the arm.
+    ArmCommand {
+        /// Step number.
+        step: u32,
+        /// The command's name.
+        command: &'static str,
+    },
+    /// A step finished.
+    StepFinished {
+        /// Step number.
+        step: u32,
+        /// Whether it succeeded.
+        ok: bool,
+    },
+}
+
+/// What the pipeline localized for a step.
+#[derive(Debug, Clone)]
+pub struct Detection {
+    /// The chosen instance mask.
+    pub segment: Segment,
+    /// Region and context clouds (camera frame).
+    pub localization: Localization,
+    /// The frame it was found in.
+    pub frame: RgbdFrame,
+}
+
+/// What a step produced.
+#[derive(Debug, Clone, Default)]
+pub struct StepResult {
+    /// The detection (detect and grasp steps; place steps into a container).
+    pub detection: Option<Detection>,
+    /// The executed grasp, camera frame (grasp steps).
+    pub grasp: Option<Grasp>,
+    /// The top-k ranked grasps, camera frame (the executed one first).
+    pub alternatives: Vec<Grasp>,
+    /// The world-frame pose sent to the arm (grasp centre for grasps,
+    /// release pose for place / handover).
+    pub arm_pose: Option<Isometry3<f32>>,
+    /// The arm's report.
+    pub arm: Option<ArmReport>,
+}
+
+/// Why a step failed.
+#[derive(Debug)]
+pub struct StepFailure {
+    /// Which stage.
+    pub stage: Stage,
+    /// The error.
+    pub error: Error,
+}
+
+impl std::fmt::Display for StepFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.stage, self.error)
+    }
+}
+
+/// The outcome of one step.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum StepOutcome {
+    /// It succeeded.
+    Done(Box<StepResult>),
+    /// It failed; later steps are skipped.
+    Failed(StepFailure),
+    /// Not run because an earlier step failed.
+    Skipped,
+}
+
+/// One step's report.
+#[derive(Debug)]
+pub struct StepReport {
+    /// The plan step.
+    pub step: Step,
+    /// What happened.
+    pub outcome: StepOutcome,
+}
+
+impl StepReport {
+    /// The result, if the step succeeded.
+    pub fn result(&self) -> Option<&StepResult> {
+        match &self.outcome {
+            StepOutcome::Done(r) => Some(r),
+            _ => None,
+        }
+    }
+    /// The failure, if the step failed.
+    pub fn failure(&self) -> Option<&StepFailure> {
+        match &self.outcome {
+            StepOutcome::Failed(f) => Some(f),
+            _ => None,
+        }
+    }
+}
+
+/// The report of executing a plan.
+#[derive(Debug)]
+pub struct ExecutionReport {
+    /// The plan executed.
+    pub plan: Plan,
+    /// One report per plan step, in order.
+    pub steps: Vec<StepReport>,
+}
+
+impl ExecutionReport {
+    /// Whether every step succeeded.
+    pub fn success(&self) -> bool {
+        self.steps
+            .iter()
+            .all(|s| matches!(s.outcome, StepOutcome::Done(_)))
+    }
+    /// The first failure.
+    pub fn first_failure(&self) -> Option<(&Step, &StepFailure)> {
+        self.steps
+            .iter()
+            .find_map(|s| s.failure().map(|f| (&s.step, f)))
+    }
+}
+
+type Observer = Box<dyn Fn(&PipelineEvent) + Send + Sync>;
+
+/// The composed pipeline. Build it with [`LangGrasp::builder`].
+pub struct LangGrasp {
+    parser: Box<dyn IntentParser>,
+    segmenter: Box<dyn PartSegmenter>,
+    localizer: Box<dyn Localizer>,
+    detector: Box<dyn GraspDetector>,
+    arm: Box<dyn ArmBackend>,
+    config: PipelineConfig,
+    observer: Option<Observer>,
+}
+
+impl std::fmt::Debug for LangGrasp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LangGrasp")
+            .field("parser", &self.parser.name())
+            .field("segmenter", &self.segmenter.name())
+            .field("localizer", &self.localizer.name())
+            .field("detector", &self.detector.name())
+            .field("arm", &self.arm.name())
+            .field("config", &self.config)
+            .finish()
+    }
+}
+
+/// Builder of [`LangGrasp`]; every component is required.
+#[derive(Default)]
+pub struct LangGraspBuilder {
+    parser: Option<Box<dyn IntentParser>>,
+    segmenter: Option<Box<dyn PartSegmenter>>,
+    localizer: Option<Box<dyn Localizer>>,
+    detector: Option<Box<dyn GraspDetector>>,
+    arm: Option<Box<dyn ArmBackend>>,
+    config: PipelineConfig,
+    observer: Option<Observer>,
+}
+
+impl LangGraspBuilder {
+    /// The intent parser.
+    pub fn parser(mut self, p: impl IntentParser + 'static) -> Self {
+        self.parser = Some(Box::new(p));
+        self
+    }
+    /// The part segmenter.
+    pub fn segmenter(mut self, s: impl PartSegmenter + 'static) -> Self {
+        self.segmenter = Some(Box::new(s));
+        self
+    }
+    /// The localizer.
+    pub fn localizer(mut self, l: impl Localizer + 'static) -> Self {
+        self.localizer = Some(Box::new(l));
+        self
+    }
+    /// The grasp detector.
+    pub fn detector(mut self, d: impl GraspDetector + 'static) -> Self {
+        self.detector = Some(Box::new(d));
+        self
+    }
+    /// The arm.
+    pub fn arm(mut self, a: impl ArmBackend + 'static) -> Self {
+        self.arm = Some(Box::new(a));
+        self
+    }
+    /// The settings.
+    pub fn config(mut self, c: PipelineConfig) -> Self {
+        self.config = c;
+        self
+    }
+    /// A callback for every [`PipelineEvent`].
+    pub fn observer(mut self, f: impl Fn(&PipelineEvent) + Send + Sync + 'static) -> Self {
+        self.observer = Some(Box::new(f));
+        self
+    }
+    /// Builds the pipeline; fails when a component is missing or the
+    /// workspace is malformed.
+    pub fn build(self) -> Result<LangGrasp> {
+        self.config.workspace.validate()?;
+        Ok(LangGrasp {
+            parser: self
+                .parser
+                .ok_or(Error::MissingComponent("intent parser"))?,
+            segmenter: self.segmenter.ok_or(Error::MissingComponent("segmenter"))?,
+            localizer: self.localizer.ok_or(Error::MissingComponent("localizer"))?,
+            detector: self
+                .detector
+                .ok_or(Error::MissingComponent("grasp detector"))?,
+            arm: self.arm.ok_or(Error::MissingComponent("arm"))?,
+            config: self.config,
+            observer: self.observer,
+        })
+    }
+}
+
+/// What the gripper holds between steps.
+#[derive(Debug, Clone)]
+struct Held {
+    object: String,
+    /// World-frame grasp.
+    grasp_world: Grasp,
+    /// World-frame centroid of the whole object when grasped.
+    object_centroid_world: Point3<f32>,
+    /// Height of the object's centroid above its lowest point.
+    centroid_height_m: f32,
+}
+
+fn fail(stage: Stage, error: Error) -> StepFailure {
+    StepFailure { stage, error }
+}
+
+impl LangGrasp {
+    /// Starts a builder.
+    pub fn builder() -> LangGraspBuilder {
+        LangGraspBuilder::default()
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    fn emit(&self, e: PipelineEvent) {
+        if let Some(o) = &self.observer {
+            o(&e);
+        }
+    }
+
+    /// Runs the dialogue until the parser gives a valid plan: after each
+    /// question, `answer` is asked for the user's reply (`None` = no answer).
+    /// The dialogue is extended with every turn. Declines and unanswered
+    /// questions are errors; so is a plan that fails validation.
+    pub fn converse(
+        &self,
+        scene: &SceneContext,
+        dialogue: &mut Dialogue,
+        answer: &mut dyn FnMut(&str) -> Option<String>,
+    ) -> Result<Plan> {
+        let mut questions = 0usize;
+        loop {
+            let reply = self.parser.parse(scene, dialogue)?;
+            dialogue.push_reply(&reply);
+            match reply {
+                ParserReply::Plan(plan) => {
+                    plan.validate(&scene.objects, scene.kind)?;
+                    self.emit(PipelineEvent::Plan(plan.clone()));
+                    return Ok(plan);
+                }
+                ParserReply::Question(q) => {
+                    self.emit(PipelineEvent::Question(q.clone()));
+                    questions += 1;
+                    if questions > self.config.max_questions {
+                        return Err(Error::TooManyQuestions { rounds: questions });
+                    }
+                    match answer(&q) {
+                        Some(a) if !a.trim().is_empty() => {
+                            self.emit(PipelineEvent::Answer(a.clone()));
+                            dialogue.push_user(a);
+                        }
+                        _ => return Err(Error::Unanswered { question: q }),
+                    }
+                }
+                ParserReply::Decline(m) => {
+                    self.emit(PipelineEvent::Declined(m.clone()));
+                    return Err(Error::Declined { reason: m });
+                }
+            }
+        }
+    }
+
+    /// Validates `plan` against `scene` and executes it step by step,
+    /// capturing a new frame from `camera` whenever a step looks at the
+    /// scene. Stops at the first failed step (the rest are `Skipped`); a
+    /// plan that fails validation executes nothing.
+    pub fn execute(
+        &self,
+        plan: &Plan,
+        scene: &SceneContext,
+        camera: &dyn FrameSource,
+    ) -> Result<ExecutionReport> {
+        plan.validate(&scene.objects, scene.kind)?;
+        let mut reports = Vec::with_capacity(plan.steps.len());
+        let mut held: Option<Held> = None;
+        let mut failed = false;
+        for (i, step) in plan.steps.iter().enumerate() {
+            if failed {
+                reports.push(StepReport {
+                    step: step.clone(),
+                    outcome: StepOutcome::Skipped,
+                });
+                continue;
+            }
+            self.emit(PipelineEvent::StepStarted {
+                step: step.step,
+                action: step.action,
+                target: step.target.clone(),
+            });
+            let next = plan.steps[i + 1..]
+                .iter()
+                .find(|s| s.action != Action::Detect);
+            let outcome = match self.run_step(step, next, camera, &mut held) {
+                Ok(r) => StepOutcome::Done(Box::new(r)),
+                Err(f) => {
+                    failed = true;
+                    if f.stage == Stage::Arm {
+                        // Leave the arm still and safe after a failed motion.
+                        let _ = self.arm.stop();
+                    }
+                    StepOutcome::Failed(f)
+                }
+            };
+            self.emit(PipelineEvent::StepFinished {
+                step: step.step,
+                ok: matches!(outcome, StepOutcome::Done(_)),
+            });
+            reports.push(StepReport {
+                step: step.clone(),
+                outcome,
+            });
+        }
+        Ok(ExecutionReport {
+            plan: plan.clone(),
+            steps: reports,
+        })
+    }
+
+    /// [`converse`](Self::converse) then [`execute`](Self::execute).
+    pub fn run(
+        &self,
+        scene: &SceneContext,
+        dialogue: &mut Dialogue,
+        answer: &mut dyn FnMut(&str) -> Option<String>,
+        camera: &dyn FrameSource,
+    ) -> Result<ExecutionReport> {
+        let plan = self.converse(scene, dialogue, answer)?;
+        self.execute(&plan, scene, camera)
+    }
+
+    fn run_step(
+        &self,
+        step: &Step,
+        next: Option<&Step>,
+        camera: &dyn FrameSource,
+        held: &mut Option<Held>,
+    ) -> std::result::Result<StepResult, StepFailure> {
+        match step.action {
+            Action::Detect => {
+                let frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+                let det = self.locate(step.step, &frame, &step.target)?;
+                Ok(StepResult {
+                    detection: Some(det),
+                    ..Default::default()
+                })
+            }
+            Action::Grasp => self.grasp_step(step, next, camera, held),
+            Action::Place | Action::Handover => self.release_step(step, camera, held),
+        }
+    }
+
+    /// Segments (with part fallback) and localizes a target in `frame`.
+    fn locate(
+        &self,
+        step: u32,
+        frame: &RgbdFrame,
+        target: &Target,
+    ) -> std::result::Result<Detection, StepFailure> {
+        let query = SegmentQuery {
+            object: target.object.clone(),
+            part: target.part.clone(),
+            attributes: target.attributes.clone().unwrap_or_default(),
+        };
+        let mut segments = self
+            .segmenter
+            .segment(frame, &query)
+            .map_err(|e| fail(Stage::Segment, e))?;
+        let mut fallback = false;
+        if segments.is_empty() && query.part.is_some() && self.config.part_fallback {
+            segments = self
+                .segmenter
+                .segment(frame, &query.whole_object())
+                .map_err(|e| fail(Stage::Segment, e))?;
+            fallback = true;
+        }
+        let count = segments.len();
+        let Some(mut segment) = segments.into_iter().find(|s| !s.mask.is_empty()) else {
+            return Err(fail(
+                Stage::Segment,
+                Error::NotInView {
+                    object: target.object.clone(),
+                    part: target.part.clone(),
+                },
+            ));
+        };
+        segment.part_fallback |= fallback;
+        self.emit(PipelineEvent::Segmented {
+            step,
+            instances: count,
+            part_fallback: segment.part_fallback,
+        });
+        let localization = self
+            .localizer
+            .localize(frame, &segment.mask)
+            .map_err(|e| fail(Stage::Localize, e))?;
+        self.emit(PipelineEvent::Localized {
+            step,
+            region_points: localization.region.len(),
+            context_points: localization.context_cloud().len(),
+        });
+        if localization.region.is_empty() || localization.target_len() == 0 {
+            return Err(fail(
+                Stage::Localize,
+                Error::EmptyRegion {
+                    object: target.object.clone(),
+                    reason: "no valid depth inside the mask".into(),
+                },
+            ));
+        }
+        Ok(Detection {
+            segment,
+            localization,
+            frame: frame.clone(),
+        })
+    }
+
+    fn grasp_step(
+        &self,
+        step: &Step,
+        next: Option<&Step>,
+        camera: &dyn FrameSource,
+        held: &mut Option<Held>,
+    ) -> std::result::Result<StepResult, StepFailure> {
+        let frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+        let det = self.locate(step.step, &frame, &step.target)?;
+        let cam_to_world = frame.camera_to_world;
+        let world_to_cam = cam_to_world.inverse();
+        let purpose = match next.map(|s| s.action) {
+            Some(Action::Handover) => GraspPurpose::Handover,
+            Some(Action::Place) => GraspPurpose::Place,
+            _ => GraspPurpose::Pick,
+        };
+        let user = Point3::from(self.config.places.user_m);
+        let intent = GraspIntent {
+            object: step.target.object.clone(),
+            part: if det.segment.part_fallback {
+                None
+            } else {
+                step.target.part.clone()
+            },
+            purpose,
+            up: frame.up_in_camera(),
+            camera_position: Point3::origin(),
+            user_position: Some(world_to_cam * user),
+        };
+        let mut grasps = self
+            .detector
+            .detect(&det.localization, &intent)
+            .map_err(|e| fail(Stage::Detect, e))?;
+        self.emit(PipelineEvent::GraspsDetected {
+            step: step.step,
+            count: grasps.len(),
+        });
+        if grasps.is_empty() {
+            return Err(fail(
+                Stage::Detect,
+                Error::NoGrasp {
+                    reason: format!("no collision-free grasp on '{}'", step.target.object),
+                },
+            ));
+        }
+        let target = GraspTarget {
+            object: step.target.object.clone(),
+            part: step.target.part.clone(),
+        };
+        for g in &mut grasps {
+            g.target = Some(target.clone());
+        }
+        // The first ranked grasp that passes the safety layer is executed.
+        let arm_ws = self.arm.workspace();
+        let mut first_violation = None;
+        let mut chosen = None;
+        for (i, g) in grasps.iter().enumerate() {
+            let gw = g.transformed(&cam_to_world);
+            let cmd = ArmCommand::Grasp {
+                grasp: gw.clone(),
+                lift_m: self.config.lift_m,
+                motion: self.config.motion,
+            };
+            match self
+                .config
+                .workspace
+                .check_command(&cmd)
+                .and_then(|_| arm_ws.check_command(&cmd))
+            {
+                Ok(()) => {
+                    chosen = Some((i, gw, cmd));
+                    break;
+                }
+                Err(v) => {
+                    first_violation.get_or_insert(v);
+                }
+            }
+        }
+        let Some((idx, grasp_world, cmd)) = chosen else {
+            let v = first_violation
+                .map(Error::Safety)
+                .unwrap_or(Error::NoGrasp {
+                    reason: "no grasp passed the safety check".into(),
+                });
+            return Err(fail(Stage::Safety, v));
+        };
+        // Remember the whole object's extent for placing / handing over.
+        let (centroid_world, centroid_height_m) =
+            self.object_extent(&frame, &step.target, &det, &cam_to_world);
+        self.emit(PipelineEvent::ArmCommand {
+            step: step.step,
+            command: cmd.name(),
+        });
+        let report = self.arm.execute(&cmd).map_err(|e| match e {
+            Error::Safety(_) => fail(Stage::Safety, e),
+            other => fail(Stage::Arm, other),
+        })?;
+        *held = Some(Held {
+            object: step.target.object.clone(),
+            grasp_world: grasp_world.clone(),
+            object_centroid_world: centroid_world,
+            centroid_height_m,
+        });
+        let chosen_grasp = grasps[idx].clone();
+        let mut alternatives = vec![chosen_grasp.clone()];
+        alternatives.extend(
+            grasps
+                .into_iter()
+                .enumerate()
+                .filter(|(i, _)| *i != idx)
+                .map(|(_, g)| g)
+                .take(self.config.top_k.saturating_sub(1)),
+        );
+        Ok(StepResult {
+            detection: Some(det),
+            grasp: Some(chosen_grasp),
+            alternatives,
+            arm_pose: Some(grasp_world.pose),
+            arm: Some(report),
+        })
+    }
+
+    /// World centroid of the whole object and its height above the object's
+    /// lowest point (from the part's region when the whole object is not found).
+    fn object_extent(
+        &self,
+        frame: &RgbdFrame,
+        target: &Target,
+        det: &Detection,
+        cam_to_world: &Isometry3<f32>,
+    ) -> (Point3<f32>, f32) {
+        let whole = if target.part.is_some() && !det.segment.part_fallback {
+            self.segmenter
+                .segment(frame, &SegmentQuery::object(target.object.clone()))
+                .ok()
+                .and_then(|s| s.into_iter().find(|s| !s.mask.is_empty()))
+                .and_then(|s| self.localizer.localize(frame, &s.mask).ok())
+        } else {
+            None
+        };
+        let loc = whole.as_ref().unwrap_or(&det.localization);
+        let pts: Vec<Point3<f32>> = match &loc.target {
+            Some(idx) => idx
+                .iter()
+                .filter_map(|&i| loc.region.points.get(i as usize))
+                .map(|p| cam_to_world * p)
+                .collect(),
+            None => loc.region.points.iter().map(|p| cam_to_world * p).collect(),
+        };
+        if pts.is_empty() {
+            return (Point3::from(cam_to_world.translation.vector), 0.0);
+        }
+        let n = pts.len() as f32;
+        let c = Point3::from(pts.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n);
+        let min_z = pts.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+        (c, (c.z - min_z).max(0.0))
+    }
+
+    fn release_step(
+        &self,
+        step: &Step,
+        camera: &dyn FrameSource,
+        held: &mut Option<Held>,
+    ) -> std::result::Result<StepResult, StepFailure> {
+        let Some(h) = held.clone() else {
+            return Err(fail(
+                Stage::Validate,
+                Error::InvalidState {
+                    step: step.step,
+                    reason: format!("nothing is held for the {}", step.action),
+                },
+            ));
+        };
+        if h.object != step.target.object {
+            return Err(fail(
+                Stage::Validate,
+                Error::InvalidState {
+                    step: step.step,
+                    reason: format!("holding '{}', not '{}'", h.object, step.target.object),
+                },
+            ));
+        }
+        let depth_m = h.grasp_world.depth_m;
+        let mut detection = None;
+        let (cmd, pose) = match (step.action, &step.destination) {
+            (Action::Handover, _) => {
+                let user = Point3::from(self.config.places.user_m);
+                let pose = handover_pose(&h, &user);
+                (
+                    ArmCommand::Handover {
+                        pose,
+                        depth_m,
+                        user_position: user,
+                        motion: self.config.motion,
+                    },
+                    pose,
+                )
+            }
+            (Action::Place, Some(dest)) => {
+                let spot = match dest {
+                    Destination::Place {
+                        place: Place::Table,
+                    } => Point3::from(self.config.places.table_m),
+                    Destination::Place {
+                        place: Place::Cabinet,
+                    } => match self.config.places.cabinet_m {
+                        Some(c) => Point3::from(c),
+                        None => {
+                            return Err(fail(
+                                Stage::Validate,
+                                Error::invalid(
+                                    "places.cabinet_m",
+                                    "no cabinet place is configured",
+                                ),
+                            ));
+                        }
+                    },
+                    Destination::Place { place: Place::User } => {
+                        return Err(fail(
+                            Stage::Validate,
+                            Error::invalid("destination", "user is for handovers"),
+                        ));
+                    }
+                    Destination::Object { object, part } => {
+                        let frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+                        let target = Target {
+                            object: object.clone(),
+                            part: part.clone(),
+                            attributes: None,
+                        };
+                        let det = self.locate(step.step, &frame, &target)?;
+                        let spot = container_spot(&det, &frame.camera_to_world);
+                        detection = Some(det);
+                        spot
+                    }
+                };
+                let pose = place_pose(&h, &spot, self.config.place_clearance_m);
+                (
+                    ArmCommand::Place {
+                        pose,
+                        depth_m,
+                        motion: self.config.motion,
+                    },
+                    pose,
+                )
+            }
+            (Action::Place, None) => {
+                return Err(fail(
+                    Stage::Validate,
+                    Error::invalid("destination", "a place step needs one"),
+                ));
+            }
+            _ => {
+                return Err(fail(
+                    Stage::Validate,
+                    Error::InvalidState {
+                        step: step.step,
+                        reason: "not a release step".into(),
+                    },
+                ));
+            }
+        };
+        self.config
+            .workspace
+            .check_command(&cmd)
+            .and_then(|_| self.arm.workspace().check_command(&cmd))
+            .map_err(|v| fail(Stage::Safety, Error::Safety(v)))?;
+        self.emit(PipelineEvent::ArmCommand {
+            step: step.step,
+            command: cmd.name(),
+        });
+        let report = self.arm.execute(&cmd).map_err(|e| match e {
+            Error::Safety(_) => fail(Stage::Safety, e),
+            other => fail(Stage::Arm, other),
+        })?;
+        *held = None;
+        Ok(StepResult {
+            detection,
+            grasp: None,
+            alternatives: Vec::new(),
+            arm_pose: Some(pose),
+            arm: Some(report),
+        })
+    }
+}
+
+/// The spot above a container to drop an item into: the centre of its
+/// target points, at the height of its top.
+fn container_spot(det: &Detection, cam_to_world: &Isometry3<f32>) -> Point3<f32> {
+    let loc = &det.localization;
+    let pts: Vec<Point3<f32>> = match &loc.target {
+        Some(idx) => idx
+            .iter()
+            .filter_map(|&i| loc.region.points.get(i as usize))
+            .map(|p| cam_to_world * p)
+            .collect(),
+        None => loc.region.points.iter().map(|p| cam_to_world * p).collect(),
+    };
+    let n = pts.len().max(1) as f32;
+    let c = pts.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n;
+    let top = pts.iter().map(|p| p.z).fold(f32::NEG_INFINITY, f32::max);
+    Point3::new(c.x, c.y, if top.is_finite() { top } else { c.z })
+}
+
+/// The gripper pose that puts the held item's centroid `clearance_m` plus
+/// its own half-height above `spot`, keeping the grasp orientation.
+fn place_pose(h: &Held, spot: &Point3<f32>, clearance_m: f32) -> Isometry3<f32> {
+    let offset = h.grasp_world.center() - h.object_centroid_world;
+    let centroid_goal = spot + Vector3::z() * (h.centroid_height_m + clearance_m);
+    Isometry3::from_parts(
+        Translation3::from((centroid_goal + offset).coords),
+        h.grasp_world.pose.rotation,
+    )
+}
+
+/// The gripper pose at the handover point: the held item is turned about
+/// the vertical so that its free end (from the grasp toward the item's
+/// centroid) points at the user, and lifted to the user's hand height.
+fn handover_pose(h: &Held, user: &Point3<f32>) -> Isometry3<f32> {
+    let g = h.grasp_world.center();
+    let free = h.object_centroid_world - g;
+    let free_xy = Vector3::new(free.x, free.y, 0.0);
+    let to_user = Vector3::new(user.x - g.x, user.y - g.y, 0.0);
+    let yaw = if free_xy.norm() > 1e-4 && to_user.norm() > 1e-4 {
+        let a = free_xy.y.atan2(free_xy.x);
+        let b = to_user.y.atan2(to_user.x);
+        b - a
+    } else {
+        0.0
+    };
+    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    // Hold the item 0.2 m short of the user's hand, on the line to them.
+    let dir = to_user.try_normalize(1e-6).unwrap_or_else(Vector3::x);
+    let reach = (to_user.norm() - 0.2).max(0.0);
+    let goal = Point3::new(g.x, g.y, user.z) + dir * reach;
+    Isometry3::from_parts(
+        Translation3::from(goal.coords),
+        rot * h.grasp_world.pose.rotation,
+    )
+}
