@@ -1,1 +1,36 @@
-//! placeholder
+//! # langgrasp-grasp
+//!
+//! 6-DoF parallel-jaw grasp detection for langgrasp (the paper's grasp pose
+//! detection module), CPU first:
+//!
+//! - [`AntipodalGraspDetector`] (the default [`langgrasp_core::GraspDetector`]):
+//!   geometric antipodal sampling on the region cloud, full swept-gripper
+//!   collision checks against the context with a kd-tree, scoring, NMS and
+//!   task-aware selection ([`select`]);
+//! - `OnnxGraspDetector` (cargo feature `onnx`): a generic adapter for an
+//!   exported grasp network with GraspNet-format outputs, post-processed by
+//!   the same collision filter and NMS;
+//! - [`npy`]: graspnetAPI `.npy` interop (17-column grasp arrays).
+//!
+//! All grasps follow the frame convention of [`langgrasp_core::grasp`].
+
+pub mod antipodal;
+pub mod collision;
+pub mod error;
+pub mod nms;
+pub mod npy;
+#[cfg(feature = "onnx")]
+pub mod onnx;
+mod post;
+pub mod select;
+
+pub use antipodal::{AntipodalConfig, AntipodalGraspDetector, ScoreWeights};
+pub use collision::{CollisionChecker, collides_linear, collision_boxes};
+pub use error::GraspError;
+pub use nms::{grasp_angle, is_duplicate, nms};
+pub use npy::{
+    GraspNetRow, decode_graspnet_npy, encode_graspnet_npy, load_graspnet_npy, save_graspnet_npy,
+};
+#[cfg(feature = "onnx")]
+pub use onnx::{OnnxConfig, OnnxGraspDetector};
+pub use select::{TaskConfig, task_term};

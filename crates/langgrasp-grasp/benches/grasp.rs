@@ -1,0 +1,128 @@
+//! Grasp detection speed on a ~30 k-point synthetic region, one thread.
+//!
+//! Region: the camera-visible surfaces of a 6 × 4 × 10 cm box, a 3 cm
+//! handle 15 cm long and an 8 cm apple on a table patch, sampled at about
+//! 1 mm with ±0.5 mm deterministic depth noise (the target issue's "30 k
+//! points"). `with_normals`: the region's normals are given;
+//! `estimate_normals`: the detector estimates them (downsampling and
+//! normals included in the time).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use langgrasp_core::{GraspDetector, GraspIntent, GraspPurpose, Localization, PointCloud};
+use langgrasp_grasp::{AntipodalConfig, AntipodalGraspDetector};
+use nalgebra::{Point3, Vector3};
+use std::hint::black_box;
+
+fn camera() -> Point3<f32> {
+    Point3::new(0.0, -0.45, 0.45)
+}
+
+struct Builder {
+    pts: Vec<Point3<f32>>,
+    normals: Vec<Vector3<f32>>,
+    k: u32,
+}
+
+impl Builder {
+    fn push(&mut self, p: Point3<f32>, n: Vector3<f32>) {
+        if n.dot(&(camera() - p)) <= 0.0 {
+            return;
+        }
+        // deterministic ±0.5 mm noise along the viewing ray
+        self.k = self.k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        let e = (self.k >> 8) as f32 / (1u32 << 24) as f32 - 0.5;
+        let ray = (p - camera()).normalize();
+        self.pts.push(p + ray * (e * 0.001));
+        self.normals.push(n);
+    }
+}
+
+fn region() -> PointCloud {
+    let mut b = Builder {
+        pts: Vec::new(),
+        normals: Vec::new(),
+        k: 1,
+    };
+    let step = 0.00085f32;
+    // box 6 x 4 x 10 cm at (-0.08, 0, 0.05)
+    let c = Point3::new(-0.08, 0.0, 0.05);
+    let h = [0.03f32, 0.02, 0.05];
+    let axes = [Vector3::x(), Vector3::y(), Vector3::z()];
+    for f in 0..3 {
+        let (a, bb) = ((f + 1) % 3, (f + 2) % 3);
+        for s in [-1.0f32, 1.0] {
+            let na = (2.0 * h[a] / step) as i32;
+            let nb = (2.0 * h[bb] / step) as i32;
+            for i in 0..=na {
+                for j in 0..=nb {
+                    let u = -h[a] + 2.0 * h[a] * i as f32 / na as f32;
+                    let v = -h[bb] + 2.0 * h[bb] * j as f32 / nb as f32;
+                    let p = c + axes[f] * (s * h[f]) + axes[a] * u + axes[bb] * v;
+                    b.push(p, axes[f] * s);
+                }
+            }
+        }
+    }
+    // handle along x at (0.03, 0, 0.015)
+    let r = 0.015f32;
+    let na = (2.0 * std::f32::consts::PI * r / step) as i32;
+    for i in 0..na {
+        let t = 2.0 * std::f32::consts::PI * i as f32 / na as f32;
+        let n = Vector3::new(0.0, t.cos(), t.sin());
+        for j in 0..(0.15 / step) as i32 {
+            let p = Point3::new(-0.045 + j as f32 * step + 0.07, 0.0, 0.015) + n * r;
+            b.push(p, n);
+        }
+    }
+    // apple at (0.05, 0.08, 0.04)
+    let (ac, ar) = (Point3::new(0.05, 0.09, 0.04), 0.04f32);
+    let nt = (std::f32::consts::PI * ar / step) as i32;
+    for i in 0..=nt {
+        let th = std::f32::consts::PI * i as f32 / nt as f32;
+        let ring = ((2.0 * std::f32::consts::PI * ar * th.sin() / step) as i32).max(1);
+        for k in 0..ring {
+            let ph = 2.0 * std::f32::consts::PI * k as f32 / ring as f32;
+            let n = Vector3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+            b.push(ac + n * ar, n);
+        }
+    }
+    let mut cloud = PointCloud::from_points(b.pts);
+    cloud.normals = Some(b.normals);
+    cloud
+}
+
+fn bench(c: &mut Criterion) {
+    let with_normals = region();
+    let mut bare = with_normals.clone();
+    bare.normals = None;
+    eprintln!("region: {} points", with_normals.len());
+    let intent = GraspIntent {
+        object: "apple".into(),
+        part: None,
+        purpose: GraspPurpose::Pick,
+        up: Vector3::z(),
+        camera_position: camera(),
+        user_position: None,
+    };
+    let det = AntipodalGraspDetector::new(AntipodalConfig::default()).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let loc_n = Localization::from_region(with_normals);
+    let loc_b = Localization::from_region(bare);
+    let n = pool.install(|| det.detect(&loc_b, &intent).unwrap().len());
+    eprintln!("grasps returned: {n}");
+    let mut g = c.benchmark_group("antipodal_30k_1thread");
+    g.sample_size(20);
+    g.bench_function("estimate_normals", |b| {
+        b.iter(|| pool.install(|| black_box(det.detect(&loc_b, &intent).unwrap())))
+    });
+    g.bench_function("with_normals", |b| {
+        b.iter(|| pool.install(|| black_box(det.detect(&loc_n, &intent).unwrap())))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,802 @@
+//! The default detector: geometric antipodal grasp sampling on the region
+//! cloud, in the spirit of GPD's candidate generation and Dex-Net's
+//! antipodal sampler, fast enough for a CPU.
+//!
+//! # Algorithm
+//!
+//! 1. **Preprocess.** The target points and the other region points are
+//!    voxel-downsampled separately (`voxel_m`, `langgrasp_pcl::voxel_downsample`)
+//!    so target membership survives; normals are estimated on the result
+//!    (`langgrasp_pcl::estimate_normals`, oriented toward the camera) unless
+//!    the region brings its own. The obstacle cloud is the downsampled
+//!    region plus the downsampled context, in a kiddo kd-tree.
+//! 2. **Sample.** `samples` target points are drawn with a ChaCha8 generator
+//!    seeded by `seed` (deterministic). At a sample `p` with normal `n` the
+//!    local frame is `n` and the principal axis `a` of the target points
+//!    within half the opening whose normals agree with `n` within 30° (the
+//!    face's long direction; the handle's axis on an elongated part).
+//! 3. **Orientations.** Closing axes `x` in the tangent plane at `rolls`
+//!    angles starting from `n × a` (perpendicular to the axis, which closes
+//!    a cylinder through its axis); approach `z = −n` tilted about `x` by
+//!    each of `tilts_deg` (tilting about the closing axis keeps the jaws
+//!    perpendicular to the faces they close on). With `antipodal_pairs`,
+//!    Dex-Net's family too: the sample is one contact and the jaws close
+//!    along its inward normal `x = −n` (its friction cone is then met
+//!    exactly), approaching from above (the projection of `−up`, tilted
+//!    by `tilts_deg` about `x`) and along the camera ray; the opposite
+//!    contact is wherever the content ends, and its normal is scored.
+//! 4. **Placement and deepening.** In the hand frame (origin `p`), only
+//!    points in the finger-width slab `|y| ≤ h/2 + m` matter. With the hand
+//!    open to `W = max_opening_m` and centred on `p`, the palm front `b` is
+//!    pushed forward as deep as possible while collision-free:
+//!    `b = min( min_{|x−c| ≤ w/2+t+m} z − m ,  min_{w/2−m ≤ |x−c| ≤ w/2+t+m} z − L − m )`
+//!    (`t` finger thickness, `L` finger length, `m` the clearance): nothing
+//!    may lie in front of the palm's cross-section up to `b`, nor on the
+//!    finger columns up to the fingertips `b + L`. The points between the
+//!    fingers (`|x − c| < w/2 − m`, `b + m < z ≤ b + L`) are the content.
+//!    The hand is then re-centred on the content's extent
+//!    `c = (x_min + x_max)/2`, its opening shrunk to
+//!    `w = min(x_max − x_min + 2·width_margin_m, W)`, and the deepening
+//!    repeated (twice).
+//! 5. **Filter.** At least `min_points` content points, fingertips at least
+//!    `min_depth_m` past the first contact, no jaw whose contact normals all
+//!    face the other jaw (`max_inner_cos`: that finger would be inside the
+//!    object, behind the visible surface), a share of at least
+//!    `min_target_fraction` of the content (and both outermost contacts) on
+//!    the target, approach not from below (`max_approach_up_deg`) nor from
+//!    the far side of the camera (`max_camera_angle_deg`).
+//! 6. **Score** (each term in `[0, 1]`, weighted by [`ScoreWeights`]):
+//!    - antipodal: at each jaw, the content points within `contact_band_m`
+//!      of the outermost contact whose normals face sideways
+//!      (`|n·z| < 0.85`, not toward the palm); each normal's angle `θ` to
+//!      the jaw's outward direction `∓x` gives `q = 1` for `θ ≤ atan μ`
+//!      (inside the friction cone), falling linearly to 0 at 60°; a jaw
+//!      scores the mean `q` of its contacts, the term is the mean of both
+//!      jaws (an unseen side contributes 0, so grasps whose two contacts
+//!      are both observed and antipodal win, and smeared normals at edges
+//!      and corners count little);
+//!    - centring: `1 − |x̄ − c| / (w/2)` for the content's mean `x̄`;
+//!    - support: `½ min(1, n / 3·min_points) + ½ min(1, depth / (L − m))`;
+//!    - approach: `g·(1 − z·up)/2 + (1 − g)·(1 + z·r̂)/2` with `r̂` the ray
+//!      from the camera to `p` and `g = gravity_share`: from above, and
+//!      from the camera's side.
+//! 7. **Select** ([`crate::select`]): the intent re-ranks the good grasps;
+//!    then in rank order each candidate is checked against the whole swept
+//!    gripper model ([`crate::collision`], the part of the approach path
+//!    beyond the local neighbourhood included), suppressed if it duplicates
+//!    a kept grasp ([`crate::nms`]), and checked once more against the
+//!    full-resolution context with no margin, until `max_grasps` are kept.
+
+use crate::collision::{CollisionChecker, Tree, build_tree};
+use crate::error::GraspError;
+use crate::post::{Finish, finish};
+use crate::select::TaskConfig;
+use kiddo::SquaredEuclidean;
+use langgrasp_core::{Error, Grasp, GraspDetector, GraspIntent, Gripper, Localization, PointCloud};
+use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use rand::SeedableRng;
+use rand::seq::index::sample;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+/// Weights of the score terms (they need not sum to 1; the score is
+/// divided by their sum).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScoreWeights {
+    /// Antipodal quality of the two contacts.
+    pub antipodal: f32,
+    /// Centring of the content between the jaws.
+    pub centring: f32,
+    /// Contact support: content points and finger depth.
+    pub support: f32,
+    /// Approach direction (against gravity, from the camera's side).
+    pub approach: f32,
+}
+
+impl Default for ScoreWeights {
+    fn default() -> Self {
+        ScoreWeights {
+            antipodal: 0.4,
+            centring: 0.1,
+            support: 0.2,
+            approach: 0.3,
+        }
+    }
+}
+
+/// Configuration of [`AntipodalGraspDetector`]. See the module docs for
+/// what each value does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AntipodalConfig {
+    /// Gripper geometry.
+    pub gripper: Gripper,
+    /// Voxel edge for downsampling region and context, metres.
+    pub voxel_m: f32,
+    /// Neighbours for normal estimation (when the region has no normals).
+    pub normal_neighbours: usize,
+    /// Sampled target points.
+    pub samples: usize,
+    /// Closing-axis angles per sample, spread over 180°.
+    pub rolls: usize,
+    /// Approach tilts about the closing axis, degrees from `−n`.
+    pub tilts_deg: Vec<f32>,
+    /// Also sample the antipodal family: closing along the sample's inward
+    /// normal (the sample is one contact), approaching from above (tilted
+    /// by `tilts_deg` about the closing axis) and along the camera ray.
+    pub antipodal_pairs: bool,
+    /// Friction coefficient μ of the friction cone (half-angle `atan μ`).
+    pub friction_coef: f32,
+    /// Collision clearance around every gripper box, metres.
+    pub clearance_m: f32,
+    /// Extra opening on each side of the content, metres.
+    pub width_margin_m: f32,
+    /// Approach path swept back from the palm, metres.
+    pub approach_sweep_m: f32,
+    /// Fewest (downsampled) points between the fingers.
+    pub min_points: usize,
+    /// Least distance the fingertips must reach past the first contact, metres.
+    pub min_depth_m: f32,
+    /// Least share of the points between the fingers on the target.
+    pub min_target_fraction: f32,
+    /// Width of the contact band at each jaw for the antipodal test, metres.
+    pub contact_band_m: f32,
+    /// A jaw is refused when every contact normal in its band points toward
+    /// the other jaw with a cosine above this (the finger would be inside
+    /// the object, behind the surface the camera sees).
+    pub max_inner_cos: f32,
+    /// Largest angle the approach may point above the horizontal, degrees.
+    pub max_approach_up_deg: f32,
+    /// Largest angle between the approach and the camera ray, degrees.
+    pub max_camera_angle_deg: f32,
+    /// Share of the approach term given to gravity (the rest to the camera).
+    pub gravity_share: f32,
+    /// Score weights.
+    pub weights: ScoreWeights,
+    /// Task-aware selection.
+    pub task: TaskConfig,
+    /// NMS: grasps closer than this (and than `nms_angle_deg`) are duplicates.
+    pub nms_distance_m: f32,
+    /// NMS angle threshold, degrees.
+    pub nms_angle_deg: f32,
+    /// Most grasps returned.
+    pub max_grasps: usize,
+    /// Seed of the sampler.
+    pub seed: u64,
+}
+
+impl Default for AntipodalConfig {
+    fn default() -> Self {
+        AntipodalConfig {
+            gripper: Gripper::default(),
+            voxel_m: 0.003,
+            normal_neighbours: 12,
+            samples: 160,
+            rolls: 4,
+            tilts_deg: vec![0.0, 30.0, -30.0],
+            antipodal_pairs: true,
+            friction_coef: 0.4,
+            clearance_m: 0.0015,
+            width_margin_m: 0.007,
+            approach_sweep_m: 0.07,
+            min_points: 8,
+            min_depth_m: 0.01,
+            min_target_fraction: 0.95,
+            contact_band_m: 0.006,
+            max_inner_cos: 0.3,
+            max_approach_up_deg: 20.0,
+            max_camera_angle_deg: 100.0,
+            gravity_share: 0.7,
+            weights: ScoreWeights::default(),
+            task: TaskConfig::default(),
+            nms_distance_m: 0.02,
+            nms_angle_deg: 30.0,
+            max_grasps: 20,
+            seed: 0,
+        }
+    }
+}
+
+impl AntipodalConfig {
+    /// Checks every value is in its domain.
+    ///
+    /// # Errors
+    /// [`GraspError::InvalidConfig`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), GraspError> {
+        self.gripper
+            .validate()
+            .map_err(|e| GraspError::config("gripper", e.to_string()))?;
+        let pos = |name: &'static str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(GraspError::config(name, format!("{v} must be finite and positive")))
+            }
+        };
+        let nonneg = |name: &'static str, v: f32| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(GraspError::config(name, format!("{v} must be finite and non-negative")))
+            }
+        };
+        pos("voxel_m", self.voxel_m)?;
+        pos("friction_coef", self.friction_coef)?;
+        pos("contact_band_m", self.contact_band_m)?;
+        pos("nms_angle_deg", self.nms_angle_deg)?;
+        nonneg("clearance_m", self.clearance_m)?;
+        nonneg("width_margin_m", self.width_margin_m)?;
+        nonneg("approach_sweep_m", self.approach_sweep_m)?;
+        nonneg("min_depth_m", self.min_depth_m)?;
+        nonneg("nms_distance_m", self.nms_distance_m)?;
+        if self.width_margin_m <= self.clearance_m {
+            return Err(GraspError::config(
+                "width_margin_m",
+                "must exceed clearance_m (the outermost contacts must stay clear of the fingers)",
+            ));
+        }
+        if self.min_depth_m >= self.gripper.finger_length_m - self.clearance_m {
+            return Err(GraspError::config(
+                "min_depth_m",
+                "must be shorter than the finger length minus the clearance",
+            ));
+        }
+        if 2.0 * self.width_margin_m >= self.gripper.max_opening_m {
+            return Err(GraspError::config("width_margin_m", "leaves no opening"));
+        }
+        for (name, v) in [
+            ("max_approach_up_deg", self.max_approach_up_deg),
+            ("max_camera_angle_deg", self.max_camera_angle_deg),
+        ] {
+            if !(v.is_finite() && (-90.0..=180.0).contains(&v)) {
+                return Err(GraspError::config(name, format!("{v} is not an angle in [-90, 180]")));
+            }
+        }
+        for (name, v) in [
+            ("max_inner_cos", self.max_inner_cos),
+            ("min_target_fraction", self.min_target_fraction),
+            ("gravity_share", self.gravity_share),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(GraspError::config(name, format!("{v} is not in [0, 1]")));
+            }
+        }
+        let w = self.weights;
+        let ws = [w.antipodal, w.centring, w.support, w.approach];
+        if ws.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || ws.iter().sum::<f32>() <= 0.0 {
+            return Err(GraspError::config(
+                "weights",
+                "must be finite, non-negative and not all zero",
+            ));
+        }
+        if self.normal_neighbours < 3 {
+            return Err(GraspError::config("normal_neighbours", "needs at least 3"));
+        }
+        if self.samples == 0 || self.rolls == 0 || self.max_grasps == 0 {
+            return Err(GraspError::config(
+                "samples/rolls/max_grasps",
+                "must be at least 1",
+            ));
+        }
+        if self.samples > 1_000_000 || self.rolls > 360 || self.tilts_deg.len() > 64 {
+            return Err(GraspError::config(
+                "samples/rolls/tilts_deg",
+                "implausibly many (samples ≤ 1e6, rolls ≤ 360, tilts ≤ 64)",
+            ));
+        }
+        if self.tilts_deg.is_empty()
+            || self.tilts_deg.iter().any(|t| !(t.is_finite() && t.abs() < 90.0))
+        {
+            return Err(GraspError::config(
+                "tilts_deg",
+                "needs at least one finite tilt strictly inside (-90°, 90°)",
+            ));
+        }
+        self.task.validate()
+    }
+}
+
+/// A candidate before selection.
+#[derive(Debug, Clone)]
+pub(crate) struct Candidate {
+    pub(crate) grasp: Grasp,
+    pub(crate) quality: f32,
+}
+
+/// The geometric antipodal detector (the default [`GraspDetector`]).
+#[derive(Debug, Clone)]
+pub struct AntipodalGraspDetector {
+    config: AntipodalConfig,
+}
+
+impl AntipodalGraspDetector {
+    /// A detector with a validated configuration.
+    ///
+    /// # Errors
+    /// [`GraspError::InvalidConfig`] when the configuration is invalid.
+    pub fn new(config: AntipodalConfig) -> Result<Self, GraspError> {
+        config.validate()?;
+        Ok(AntipodalGraspDetector { config })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AntipodalConfig {
+        &self.config
+    }
+
+    /// A copy with another seed.
+    pub fn with_seed(&self, seed: u64) -> Self {
+        let mut d = self.clone();
+        d.config.seed = seed;
+        d
+    }
+
+    /// Detection with this crate's error type (see [`GraspDetector::detect`]).
+    ///
+    /// # Errors
+    /// [`GraspError::InvalidInput`] for an invalid cloud, target index or
+    /// intent; [`GraspError::Pcl`] when downsampling or normals fail.
+    pub fn detect_grasps(
+        &self,
+        loc: &Localization,
+        intent: &GraspIntent,
+    ) -> Result<Vec<Grasp>, GraspError> {
+        let cfg = &self.config;
+        let intent = crate::select::checked_intent(intent)?;
+        let is_target = crate::select::target_mask(loc)?;
+        let prep = Prepared::new(cfg, loc, &is_target, &intent)?;
+        let Some(prep) = prep else {
+            return Ok(Vec::new());
+        };
+        let mut cands = prep.candidates(cfg, &intent);
+        // best first; ties keep the deterministic generation order
+        cands.sort_by(|a, b| b.quality.total_cmp(&a.quality));
+        let checker = CollisionChecker::new(
+            prep.obstacles.clone(),
+            cfg.gripper,
+            cfg.approach_sweep_m,
+            cfg.clearance_m * 0.5,
+        );
+        let fin = Finish {
+            gripper: &cfg.gripper,
+            sweep_m: cfg.approach_sweep_m,
+            nms_distance_m: cfg.nms_distance_m,
+            nms_angle_rad: cfg.nms_angle_deg.to_radians(),
+            max_grasps: cfg.max_grasps,
+            task: &cfg.task,
+        };
+        Ok(finish(cands, &fin, &checker, loc, &intent))
+    }
+}
+
+impl GraspDetector for AntipodalGraspDetector {
+    fn name(&self) -> &str {
+        "antipodal"
+    }
+    fn detect(
+        &self,
+        localization: &Localization,
+        intent: &GraspIntent,
+    ) -> langgrasp_core::Result<Vec<Grasp>> {
+        self.detect_grasps(localization, intent).map_err(Error::from)
+    }
+}
+
+/// The downsampled clouds and trees of one detection.
+struct Prepared {
+    /// Downsampled region: target points first.
+    work: Vec<Point3<f32>>,
+    normals: Vec<Vector3<f32>>,
+    n_target: usize,
+    /// `work` followed by the downsampled context (when there is one).
+    obstacles: Vec<Point3<f32>>,
+    tree: Tree,
+    target_tree: Tree,
+}
+
+/// A point of the hand slab: position in the hand frame and its index.
+#[derive(Clone, Copy)]
+struct SlabPoint {
+    x: f32,
+    z: f32,
+    idx: u32,
+}
+
+impl Prepared {
+    fn new(
+        cfg: &AntipodalConfig,
+        loc: &Localization,
+        is_target: &[bool],
+        intent: &GraspIntent,
+    ) -> Result<Option<Prepared>, GraspError> {
+        let region = &loc.region;
+        let (mut ti, mut oi) = (Vec::new(), Vec::new());
+        for (i, &t) in is_target.iter().enumerate() {
+            if t { ti.push(i) } else { oi.push(i) }
+        }
+        if ti.len() < cfg.min_points {
+            return Ok(None);
+        }
+        let strip = |idx: &[usize]| {
+            let mut c = region.select(idx);
+            c.colors = None;
+            c.pixels = None;
+            c
+        };
+        let td = langgrasp_pcl::voxel_downsample(&strip(&ti), cfg.voxel_m)?;
+        let od = langgrasp_pcl::voxel_downsample(&strip(&oi), cfg.voxel_m)?;
+        let n_target = td.len();
+        if n_target < cfg.min_points {
+            return Ok(None);
+        }
+        let mut work = PointCloud::from_points(td.points);
+        work.points.extend_from_slice(&od.points);
+        match (td.normals, od.normals) {
+            (Some(mut a), Some(b)) => {
+                a.extend_from_slice(&b);
+                work.normals = Some(a);
+            }
+            _ => {
+                langgrasp_pcl::estimate_normals(
+                    &mut work,
+                    cfg.normal_neighbours,
+                    intent.camera_position,
+                )?;
+            }
+        }
+        let normals = work.normals.take().unwrap_or_default();
+        if normals.len() != work.points.len() {
+            return Err(GraspError::input("region", "normal channel length mismatch"));
+        }
+        let mut obstacles = work.points.clone();
+        if let Some(ctx) = &loc.context {
+            let c = PointCloud::from_points(ctx.points.clone());
+            let cd = langgrasp_pcl::voxel_downsample(&c, cfg.voxel_m)?;
+            obstacles.extend_from_slice(&cd.points);
+        }
+        if obstacles.len() > u32::MAX as usize {
+            return Err(GraspError::input("context", "more than u32::MAX points"));
+        }
+        let tree = build_tree(&obstacles);
+        let target_tree = build_tree(&work.points[..n_target]);
+        Ok(Some(Prepared {
+            work: work.points,
+            normals,
+            n_target,
+            obstacles,
+            tree,
+            target_tree,
+        }))
+    }
+
+    fn candidates(&self, cfg: &AntipodalConfig, intent: &GraspIntent) -> Vec<Candidate> {
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let picks: Vec<usize> = if cfg.samples >= self.n_target {
+            (0..self.n_target).collect()
+        } else {
+            let mut v = sample(&mut rng, self.n_target, cfg.samples).into_vec();
+            v.sort_unstable();
+            v
+        };
+        let g = &cfg.gripper;
+        let m = cfg.clearance_m;
+        let reach_x = g.max_opening_m * 0.5 + cfg.width_margin_m + g.finger_thickness_m + m;
+        let reach_y = g.finger_width_m * 0.5 + m;
+        let reach_z = g.finger_length_m + g.palm_depth_m + 0.02;
+        let r_near = (reach_x * reach_x + reach_y * reach_y + reach_z * reach_z).sqrt();
+        let ctx = SampleCtx {
+            cfg,
+            intent,
+            r_near2: r_near * r_near,
+            reach_x,
+            reach_y,
+            tilts: cfg
+                .tilts_deg
+                .iter()
+                .map(|t| {
+                    let r = t.to_radians();
+                    (r.cos(), r.sin())
+                })
+                .collect(),
+        };
+        picks
+            .par_iter()
+            .map(|&i| self.at_sample(&ctx, i))
+            .flatten_iter()
+            .collect()
+    }
+
+    fn at_sample(&self, s: &SampleCtx<'_>, i: usize) -> Vec<Candidate> {
+        let cfg = s.cfg;
+        let p = self.work[i];
+        let n = self.normals[i];
+        let Some(n) = n.try_normalize(1e-6) else {
+            return Vec::new();
+        };
+        // principal axis of the target within half the opening
+        let r_axis = cfg.gripper.max_opening_m * 0.5;
+        let local = self
+            .target_tree
+            .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], r_axis * r_axis);
+        // on the same face only: neighbours whose normals agree within 30°
+        let cos30 = 30f32.to_radians().cos();
+        let axis = principal_axis(
+            local
+                .iter()
+                .filter(|q| self.normals[q.item as usize].dot(&n) > cos30)
+                .map(|q| self.work[q.item as usize]),
+        );
+        let mut t1 = n.cross(&axis);
+        if t1.norm() < 0.3 {
+            // axis (nearly) along the normal: any tangent will do
+            t1 = n.cross(&if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() });
+        }
+        let t1 = t1.normalize();
+        let t2 = n.cross(&t1);
+        let neigh: Vec<(Vector3<f32>, u32)> = self
+            .tree
+            .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], s.r_near2)
+            .iter()
+            .map(|q| (self.obstacles[q.item as usize] - p, q.item))
+            .collect();
+        let ray = (p - s.intent.camera_position)
+            .try_normalize(1e-9)
+            .unwrap_or(Vector3::z());
+        let mut out = Vec::new();
+        let mut filtered: Vec<(f32, Vector3<f32>, u32)> = Vec::with_capacity(neigh.len());
+        let mut slab: Vec<SlabPoint> = Vec::with_capacity(neigh.len());
+        // (closing axis, approach axes) families
+        let mut families: Vec<(Vector3<f32>, Vec<Vector3<f32>>)> = Vec::new();
+        let a0 = -n;
+        for k in 0..cfg.rolls {
+            let phi = std::f32::consts::PI * k as f32 / cfg.rolls as f32;
+            let x = t1 * phi.cos() + t2 * phi.sin();
+            let xa = x.cross(&a0);
+            families.push((x, s.tilts.iter().map(|&(c, sn)| a0 * c + xa * sn).collect()));
+        }
+        if cfg.antipodal_pairs {
+            // the sample is the left contact: closing along its inward normal
+            let x = -n;
+            let perp = |v: Vector3<f32>| (v - x * v.dot(&x)).try_normalize(0.3);
+            let mut zs = Vec::new();
+            if let Some(z0) = perp(-s.intent.up).or_else(|| perp(ray)) {
+                let xz = x.cross(&z0);
+                zs.extend(s.tilts.iter().map(|&(c, sn)| z0 * c + xz * sn));
+            }
+            if let Some(z1) = perp(ray)
+                && zs.iter().all(|z| z.dot(&z1) < 15f32.to_radians().cos())
+            {
+                zs.push(z1);
+            }
+            families.push((x, zs));
+        }
+        let up_lim = cfg.max_approach_up_deg.to_radians().sin();
+        let cam_lim = cfg.max_camera_angle_deg.to_radians().cos();
+        for (x, zs) in families {
+            filtered.clear();
+            for &(d, idx) in &neigh {
+                let xx = d.dot(&x);
+                if xx.abs() <= s.reach_x {
+                    filtered.push((xx, d, idx));
+                }
+            }
+            for z in zs {
+                // reachability gates
+                if z.dot(&s.intent.up) > up_lim || z.dot(&ray) < cam_lim {
+                    continue;
+                }
+                let y = z.cross(&x);
+                slab.clear();
+                for &(xx, d, idx) in &filtered {
+                    if d.dot(&y).abs() <= s.reach_y {
+                        slab.push(SlabPoint {
+                            x: xx,
+                            z: d.dot(&z),
+                            idx,
+                        });
+                    }
+                }
+                if let Some(c) = self.place(cfg, s, &slab, p, x, z, ray) {
+                    out.push(c);
+                }
+            }
+        }
+        out
+    }
+
+    /// Placement, deepening, filtering and scoring of one orientation.
+    #[allow(clippy::too_many_arguments)]
+    fn place(
+        &self,
+        cfg: &AntipodalConfig,
+        s: &SampleCtx<'_>,
+        slab: &[SlabPoint],
+        p: Point3<f32>,
+        x: Vector3<f32>,
+        z: Vector3<f32>,
+        ray: Vector3<f32>,
+    ) -> Option<Candidate> {
+        let g = &cfg.gripper;
+        let m = cfg.clearance_m;
+        let (t, l) = (g.finger_thickness_m, g.finger_length_m);
+        let n_work = self.work.len() as u32;
+        let mut c = 0.0f32;
+        let mut w = g.max_opening_m;
+        let mut b = 0.0f32;
+        for iter in 0..3 {
+            // deepest collision-free palm position
+            let half = w * 0.5;
+            let mut lim = f32::INFINITY;
+            for q in slab {
+                let dx = (q.x - c).abs();
+                if dx <= half + t + m {
+                    lim = lim.min(q.z - m);
+                    if dx >= half - m {
+                        lim = lim.min(q.z - l - m);
+                    }
+                }
+            }
+            b = lim - 1e-4;
+            if b + l < cfg.min_depth_m || !b.is_finite() {
+                return None;
+            }
+            // content extent
+            let mut lo = f32::INFINITY;
+            let mut hi = f32::NEG_INFINITY;
+            for q in slab {
+                if q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l {
+                    lo = lo.min(q.x);
+                    hi = hi.max(q.x);
+                }
+            }
+            if !lo.is_finite() {
+                return None;
+            }
+            if iter == 2 {
+                break;
+            }
+            // open by width_margin_m beyond the content on each side, as far
+            // as the gripper opens (the clearance is kept either way)
+            if hi - lo + 2.0 * m + 2e-4 > g.max_opening_m {
+                return None;
+            }
+            let nw = (hi - lo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
+            c = (lo + hi) * 0.5;
+            w = nw;
+        }
+        // final content at (c, w, b)
+        let half = w * 0.5;
+        let (mut cnt, mut tcnt) = (0usize, 0usize);
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        let (mut lo_t, mut hi_t) = (false, false);
+        let (mut zmin, mut xsum) = (f32::INFINITY, 0.0f32);
+        for q in slab {
+            if q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l {
+                cnt += 1;
+                let tgt = (q.idx as usize) < self.n_target;
+                tcnt += usize::from(tgt);
+                if q.x < lo {
+                    lo = q.x;
+                    lo_t = tgt;
+                }
+                if q.x > hi {
+                    hi = q.x;
+                    hi_t = tgt;
+                }
+                zmin = zmin.min(q.z);
+                xsum += q.x;
+            }
+        }
+        if cnt < cfg.min_points
+            || !(lo_t && hi_t)
+            || (tcnt as f32) < cfg.min_target_fraction * cnt as f32
+        {
+            return None;
+        }
+        let tip = b + l;
+        let depth = tip - zmin;
+        if depth < cfg.min_depth_m {
+            return None;
+        }
+        // antipodal quality at both jaws
+        let fric = cfg.friction_coef.atan();
+        let zero_at = 60f32.to_radians().max(fric + 1e-3);
+        let q_of = |cos: f32| {
+            let ang = cos.clamp(-1.0, 1.0).acos();
+            (1.0 - (ang - fric) / (zero_at - fric)).clamp(0.0, 1.0)
+        };
+        // per jaw: the best normal (for the inside test) and the mean cone
+        // quality of the side-facing contacts (normals not facing the palm)
+        let (mut cl, mut cr) = (-1.0f32, -1.0f32);
+        let (mut ql, mut nl, mut qr, mut nr) = (0.0f32, 0usize, 0.0f32, 0usize);
+        for q in slab {
+            if q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l {
+                let nn = self.normals[q.idx as usize];
+                let side = nn.dot(&z).abs() < SIDE_COS;
+                if q.x <= lo + cfg.contact_band_m {
+                    let cs = -nn.dot(&x);
+                    cl = cl.max(cs);
+                    if side {
+                        ql += q_of(cs);
+                        nl += 1;
+                    }
+                }
+                if q.x >= hi - cfg.contact_band_m {
+                    let cs = nn.dot(&x);
+                    cr = cr.max(cs);
+                    if side {
+                        qr += q_of(cs);
+                        nr += 1;
+                    }
+                }
+            }
+        }
+        // a jaw whose every contact normal faces the other jaw would sit
+        // behind the observed surface, inside the object: refuse it
+        if cl < -cfg.max_inner_cos || cr < -cfg.max_inner_cos {
+            return None;
+        }
+        let mean = |s: f32, n: usize| if n == 0 { 0.0 } else { s / n as f32 };
+        let antipodal = 0.5 * (mean(ql, nl) + mean(qr, nr));
+        let centring = (1.0 - ((xsum / cnt as f32) - c).abs() / half.max(1e-6)).clamp(0.0, 1.0);
+        let support = 0.5 * (cnt as f32 / (3.0 * cfg.min_points as f32)).min(1.0)
+            + 0.5 * (depth / (l - m)).min(1.0);
+        let gs = cfg.gravity_share;
+        let approach =
+            gs * (1.0 - z.dot(&s.intent.up)) * 0.5 + (1.0 - gs) * (1.0 + z.dot(&ray)) * 0.5;
+        let wts = cfg.weights;
+        let quality = (wts.antipodal * antipodal
+            + wts.centring * centring
+            + wts.support * support
+            + wts.approach * approach)
+            / (wts.antipodal + wts.centring + wts.support + wts.approach);
+        let center = p + x * c + z * zmin;
+        let mut grasp = Grasp::from_axes(center, z, x, w, depth, g.finger_width_m).ok()?;
+        grasp.score = quality;
+        Some(Candidate { grasp, quality })
+    }
+}
+
+/// Contacts whose normal makes a cosine above this with the approach axis
+/// face the palm, not a jaw, and do not count for the antipodal term.
+const SIDE_COS: f32 = 0.85;
+
+struct SampleCtx<'a> {
+    cfg: &'a AntipodalConfig,
+    intent: &'a GraspIntent,
+    r_near2: f32,
+    reach_x: f32,
+    reach_y: f32,
+    tilts: Vec<(f32, f32)>,
+}
+
+fn centroid(points: &[Point3<f32>]) -> Point3<f32> {
+    let s = points.iter().fold(Vector3::zeros(), |s, p| s + p.coords);
+    Point3::from(s / points.len().max(1) as f32)
+}
+
+/// The direction of largest spread of a point set (unit; `x` when degenerate).
+fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
+    let pts: Vec<Point3<f32>> = points.collect();
+    if pts.len() < 3 {
+        return Vector3::x();
+    }
+    let c = centroid(&pts);
+    let mut cov = Matrix3::zeros();
+    for p in &pts {
+        let d = p - c;
+        cov += d * d.transpose();
+    }
+    let eig = SymmetricEigen::new(cov);
+    let (mut best, mut bv) = (0, f32::NEG_INFINITY);
+    for (k, &v) in eig.eigenvalues.iter().enumerate() {
+        if v > bv {
+            bv = v;
+            best = k;
+        }
+    }
+    eig.eigenvectors
+        .column(best)
+        .into_owned()
+        .try_normalize(1e-9)
+        .unwrap_or(Vector3::x())
+}

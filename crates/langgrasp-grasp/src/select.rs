@@ -1,0 +1,167 @@
+//! Task-aware selection: the step's intent decides among good grasps.
+//!
+//! The detector's quality `q ∈ [0, 1]` ranks grasps geometrically. Among
+//! the *good* ones, `q ≥ q_best − good_margin`, the purpose adds a task
+//! term `τ ∈ [0, 1]` and they are ranked by `(1 − λ)·q + λ·τ`; the others
+//! follow by `q`:
+//! - [`GraspPurpose::Handover`] with a user position `u`: `τ = (1 + z·û)/2`
+//!   with `û` the unit vector from the grasp centre to the user and `z` the
+//!   approach axis — the hand comes from the side away from the user, so
+//!   the item, and the part left free, is presented to them (`λ =
+//!   handover_weight`). The grasp itself is on the requested part (the
+//!   plan names the part to hold), so the other part stays free.
+//! - [`GraspPurpose::Place`]: `τ = (1 − z·up)/2`, a top-down hold that
+//!   lets the item be set down upright (`λ = place_weight`).
+//! - [`GraspPurpose::Pick`]: `λ = 0`.
+//!
+//! Part restriction ("for use, the handle") is geometric and applies to
+//! every purpose: when the localization names target points, grasps must
+//! close on them (see [`crate::antipodal`]); the dilated surroundings are
+//! only obstacles.
+
+use crate::antipodal::Candidate;
+use crate::error::GraspError;
+use langgrasp_core::{Grasp, GraspIntent, GraspPurpose, Localization};
+use nalgebra::Vector3;
+
+/// Parameters of the task-aware selection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskConfig {
+    /// Grasps within this much quality of the best are "good" and re-ranked.
+    pub good_margin: f32,
+    /// Weight λ of the handover term.
+    pub handover_weight: f32,
+    /// Weight λ of the place term.
+    pub place_weight: f32,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        TaskConfig {
+            good_margin: 0.15,
+            handover_weight: 0.6,
+            place_weight: 0.3,
+        }
+    }
+}
+
+impl TaskConfig {
+    /// Checks every value is finite and in `[0, 1]`.
+    ///
+    /// # Errors
+    /// [`GraspError::InvalidConfig`] naming the bad field.
+    pub fn validate(&self) -> Result<(), GraspError> {
+        for (name, v) in [
+            ("task.good_margin", self.good_margin),
+            ("task.handover_weight", self.handover_weight),
+            ("task.place_weight", self.place_weight),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(GraspError::config(name, format!("{v} is not in [0, 1]")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The task term `τ` of a grasp for an intent (`None` for a plain pick or a
+/// handover without a user position).
+pub fn task_term(grasp: &Grasp, intent: &GraspIntent) -> Option<f32> {
+    let z = grasp.approach();
+    match intent.purpose {
+        GraspPurpose::Pick => None,
+        GraspPurpose::Place => Some(((1.0 - z.dot(&intent.up)) * 0.5).clamp(0.0, 1.0)),
+        GraspPurpose::Handover => {
+            let u = intent.user_position?;
+            let dir = (u - grasp.center()).try_normalize(1e-9)?;
+            Some(((1.0 + z.dot(&dir)) * 0.5).clamp(0.0, 1.0))
+        }
+    }
+}
+
+/// Re-ranks candidates (sorted best quality first) for the intent.
+pub(crate) fn task_rank(
+    cands: Vec<Candidate>,
+    intent: &GraspIntent,
+    cfg: &TaskConfig,
+) -> Vec<Grasp> {
+    let lambda = match intent.purpose {
+        GraspPurpose::Pick => 0.0,
+        GraspPurpose::Place => cfg.place_weight,
+        GraspPurpose::Handover => cfg.handover_weight,
+    };
+    let Some(best) = cands.first().map(|c| c.quality) else {
+        return Vec::new();
+    };
+    if lambda == 0.0 {
+        return cands.into_iter().map(|c| c.grasp).collect();
+    }
+    let split = cands
+        .iter()
+        .position(|c| c.quality < best - cfg.good_margin)
+        .unwrap_or(cands.len());
+    let mut good: Vec<(f32, Grasp)> = cands[..split]
+        .iter()
+        .map(|c| {
+            let key = match task_term(&c.grasp, intent) {
+                Some(t) => (1.0 - lambda) * c.quality + lambda * t,
+                None => c.quality,
+            };
+            (key, c.grasp.clone())
+        })
+        .collect();
+    good.sort_by(|a, b| b.0.total_cmp(&a.0));
+    good.into_iter()
+        .map(|(_, g)| g)
+        .chain(cands[split..].iter().map(|c| c.grasp.clone()))
+        .collect()
+}
+
+/// The intent with `up` normalised, after checking every number is finite.
+pub(crate) fn checked_intent(intent: &GraspIntent) -> Result<GraspIntent, GraspError> {
+    let up = intent
+        .up
+        .try_normalize(1e-6)
+        .filter(|u: &Vector3<f32>| u.iter().all(|c| c.is_finite()))
+        .ok_or_else(|| GraspError::input("intent.up", "must be a finite non-zero vector"))?;
+    if !intent.camera_position.coords.iter().all(|c| c.is_finite()) {
+        return Err(GraspError::input("intent.camera_position", "must be finite"));
+    }
+    if let Some(u) = intent.user_position
+        && !u.coords.iter().all(|c| c.is_finite())
+    {
+        return Err(GraspError::input("intent.user_position", "must be finite"));
+    }
+    Ok(GraspIntent {
+        up,
+        ..intent.clone()
+    })
+}
+
+/// Validates the clouds and returns which region points are target points.
+pub(crate) fn target_mask(loc: &Localization) -> Result<Vec<bool>, GraspError> {
+    loc.region
+        .validate()
+        .map_err(|e| GraspError::input("region", e.to_string()))?;
+    if let Some(c) = &loc.context {
+        c.validate()
+            .map_err(|e| GraspError::input("context", e.to_string()))?;
+    }
+    let n = loc.region.len();
+    match &loc.target {
+        None => Ok(vec![true; n]),
+        Some(t) => {
+            let mut mask = vec![false; n];
+            for &i in t {
+                let slot = mask.get_mut(i as usize).ok_or_else(|| {
+                    GraspError::input(
+                        "target",
+                        format!("index {i} is out of range for {n} region points"),
+                    )
+                })?;
+                *slot = true;
+            }
+            Ok(mask)
+        }
+    }
+}

@@ -1,0 +1,325 @@
+//! Known geometry gives known grasps.
+
+mod common;
+
+use common::*;
+use langgrasp_core::{Error, GraspDetector, GraspPurpose, Gripper, Localization, PointCloud};
+use langgrasp_grasp::{AntipodalConfig, AntipodalGraspDetector, GraspError};
+use nalgebra::{Point3, Vector3};
+
+fn detector() -> AntipodalGraspDetector {
+    AntipodalGraspDetector::new(AntipodalConfig::default()).unwrap()
+}
+
+fn assert_collision_free(grasps: &[langgrasp_core::Grasp], context: &PointCloud) {
+    let gripper = Gripper::default();
+    for (i, g) in grasps.iter().enumerate() {
+        if let Some(p) = hits(g, &gripper, &context.points) {
+            panic!("grasp {i} collides with the context at {p}: {g:?}");
+        }
+        assert!(g.width_m <= gripper.max_opening_m + 1e-6);
+        g.validate().unwrap();
+    }
+}
+
+/// A 4 × 12 × 10 cm box standing on a table, turned 20° about the vertical:
+/// only the 4 cm side fits the 8.5 cm opening.
+#[test]
+fn box_is_grasped_across_its_width_only() {
+    let a = 20f32.to_radians();
+    let ew = Vector3::new(a.cos(), a.sin(), 0.0);
+    let el = Vector3::new(-a.sin(), a.cos(), 0.0);
+    let eh = Vector3::z();
+    let bx = box_surface(Point3::new(0.0, 0.0, 0.05), [ew, el, eh], [0.02, 0.06, 0.05], 0.002);
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
+    let ctx = merge(&[&bx, &table]);
+    let loc = Localization {
+        region: bx.clone(),
+        context: Some(ctx.clone()),
+        target: None,
+    };
+    let grasps = detector().detect(&loc, &intent("box")).unwrap();
+    assert!(grasps.len() >= 3, "{} grasps", grasps.len());
+    for g in &grasps {
+        eprintln!(
+            "score {:.3} x.ew {:.2} x.el {:.2} x.eh {:.2} z {:?} w {:.3} d {:.3} c {:?}",
+            g.score,
+            g.closing_axis().dot(&ew),
+            g.closing_axis().dot(&el),
+            g.closing_axis().dot(&eh),
+            g.approach().as_slice(),
+            g.width_m,
+            g.depth_m,
+            g.center().coords.as_slice()
+        );
+    }
+    assert_collision_free(&grasps, &ctx);
+    for (i, g) in grasps.iter().enumerate() {
+        let x = g.closing_axis();
+        // never along the 10 cm height (a finger would be under the box)
+        assert!(x.dot(&eh).abs() < 30f32.to_radians().cos(), "grasp {i}: x = {x}");
+        // along the 12 cm length only as a corner pinch, never mid-box
+        let c_el = (g.center() - Point3::new(0.0, 0.0, 0.05)).dot(&el);
+        assert!(
+            x.dot(&el).abs() < 30f32.to_radians().cos() || c_el.abs() > 0.035,
+            "grasp {i} closes across the 12 cm length at {c_el} m from the middle: x = {x}"
+        );
+        // it holds the box: points between the fingers
+        assert!(between_fingers(g, &Gripper::default(), &bx.points).len() >= 10);
+        assert_eq!(g.target.as_ref().unwrap().object, "box");
+    }
+    for g in &grasps[..5] {
+        assert!(
+            g.closing_axis().dot(&ew).abs() > 20f32.to_radians().cos(),
+            "top grasps close across the 4 cm width: {}",
+            g.closing_axis()
+        );
+    }
+    // best first
+    assert!(grasps.windows(2).all(|w| w[0].score >= w[1].score - 1e-6));
+}
+
+/// A 3 cm handle lying on the table: grasps close through its axis.
+#[test]
+fn cylinder_is_grasped_through_its_axis() {
+    let dir = Vector3::new(1.0, 1.0, 0.0).normalize();
+    let c = Point3::new(0.0, 0.0, 0.015);
+    let cyl = cylinder_surface(c, dir, 0.015, 0.14, 0.002);
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
+    let ctx = merge(&[&cyl, &table]);
+    let loc = Localization {
+        region: cyl.clone(),
+        context: Some(ctx.clone()),
+        target: None,
+    };
+    let grasps = detector().detect(&loc, &intent("screwdriver")).unwrap();
+    assert!(grasps.len() >= 3);
+    assert_collision_free(&grasps, &ctx);
+    for (i, g) in grasps.iter().take(5).enumerate() {
+        let x = g.closing_axis();
+        assert!(x.dot(&dir).abs() < 20f32.to_radians().sin(), "grasp {i}: closing {x} not ⊥ axis");
+        // the approach line passes through the axis
+        let z = g.approach();
+        let o = g.center();
+        let w = z.cross(&dir);
+        let dist = if w.norm() < 1e-3 {
+            (o - c).cross(&dir).norm()
+        } else {
+            ((o - c).dot(&w) / w.norm()).abs()
+        };
+        assert!(dist < 0.006, "grasp {i}: approach line {dist} m from the axis");
+        // the opening fits a 3 cm handle
+        assert!(g.width_m > 0.03 && g.width_m < 0.06, "width {}", g.width_m);
+    }
+}
+
+/// Walls and a shelf close around an apple in a cabinet: nothing collides.
+#[test]
+fn nothing_returned_collides_with_the_context() {
+    let c = Point3::new(0.0, 0.0, 0.04);
+    let apple = sphere_surface(c, 0.04, 0.002);
+    let shelf = plane_z(0.0, (-0.15, 0.15), (-0.15, 0.15), 0.003);
+    let above = plane_z(0.13, (-0.15, 0.15), (-0.15, 0.15), 0.003);
+    let wall = plane_x(0.07, (-0.15, 0.15), (0.0, 0.13), 0.003);
+    let neighbour = box_surface(
+        Point3::new(-0.085, 0.0, 0.05),
+        [Vector3::x(), Vector3::y(), Vector3::z()],
+        [0.025, 0.04, 0.05],
+        0.003,
+    );
+    let ctx = merge(&[&apple, &shelf, &above, &wall, &neighbour]);
+    let loc = Localization {
+        region: apple.clone(),
+        context: Some(ctx.clone()),
+        target: None,
+    };
+    let grasps = detector().detect(&loc, &intent("apple")).unwrap();
+    assert!(!grasps.is_empty());
+    assert_collision_free(&grasps, &ctx);
+    // the same scene with the region as its only context does produce
+    // grasps that hit the walls: the context is what excludes them
+    let bare = detector()
+        .detect(&Localization::from_region(apple.clone()), &intent("apple"))
+        .unwrap();
+    assert!(bare.iter().any(|g| hits(g, &Gripper::default(), &ctx.points).is_some()));
+}
+
+#[test]
+fn empty_or_sparse_region_gives_no_grasp() {
+    let d = detector();
+    let empty = d.detect(&Localization::default(), &intent("apple")).unwrap();
+    assert!(empty.is_empty());
+    let sparse = PointCloud::from_points(vec![
+        Point3::new(0.0, 0.0, 0.0),
+        Point3::new(0.01, 0.0, 0.0),
+        Point3::new(0.0, 0.01, 0.0),
+        Point3::new(0.0, 0.0, 0.01),
+    ]);
+    assert!(d.detect(&Localization::from_region(sparse), &intent("apple")).unwrap().is_empty());
+    // many points in one voxel are still too sparse
+    let clump = PointCloud::from_points(vec![Point3::new(0.1, 0.1, 0.1); 500]);
+    assert!(d.detect(&Localization::from_region(clump), &intent("apple")).unwrap().is_empty());
+    // a target that names no point
+    let cyl = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.1, 0.003);
+    let loc = Localization {
+        region: cyl,
+        context: None,
+        target: Some(vec![]),
+    };
+    assert!(d.detect(&loc, &intent("pen")).unwrap().is_empty());
+}
+
+/// A handle lying left–right on the table, the user on its left or its
+/// right: the handover grasp approaches toward the user (the hand comes
+/// from the far side, the item is presented to them).
+#[test]
+fn handover_selection_flips_with_the_users_side() {
+    let handle = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.16, 0.002);
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
+    let ctx = merge(&[&handle, &table]);
+    let loc = Localization {
+        region: handle,
+        context: Some(ctx.clone()),
+        target: None,
+    };
+    let d = detector();
+    let mut sides = Vec::new();
+    for user_x in [0.6f32, -0.6] {
+        let mut it = intent("screwdriver");
+        it.purpose = GraspPurpose::Handover;
+        it.user_position = Some(Point3::new(user_x, 0.0, 0.2));
+        let grasps = d.detect(&loc, &it).unwrap();
+        assert!(!grasps.is_empty());
+        assert_collision_free(&grasps, &ctx);
+        let top = grasps[0].approach();
+        assert!(top.x * user_x.signum() > 0.3, "user at x = {user_x}: approach {top}");
+        sides.push(top.x);
+    }
+    assert!(sides[0] > 0.0 && sides[1] < 0.0);
+    // a plain pick does not care about the user
+    let mut it = intent("screwdriver");
+    it.user_position = Some(Point3::new(0.6, 0.0, 0.2));
+    let a = d.detect(&loc, &it).unwrap();
+    it.user_position = Some(Point3::new(-0.6, 0.0, 0.2));
+    assert_eq!(a, d.detect(&loc, &it).unwrap());
+}
+
+/// A hammer-like object: handle (target) and head (not). With the part
+/// named, every grasp closes on handle points only; without, some grasps
+/// take the head.
+#[test]
+fn part_restricted_grasps_close_only_on_target_points() {
+    let handle = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.16, 0.002);
+    let head = box_surface(
+        Point3::new(0.095, 0.0, 0.015),
+        [Vector3::x(), Vector3::y(), Vector3::z()],
+        [0.015, 0.05, 0.015],
+        0.002,
+    );
+    let table = plane_z(0.0, (-0.2, 0.25), (-0.2, 0.2), 0.004);
+    let region = merge(&[&handle, &head]);
+    let target: Vec<u32> = (0..handle.len() as u32).collect();
+    let ctx = merge(&[&region, &table]);
+    let mut loc = Localization {
+        region: region.clone(),
+        context: Some(ctx.clone()),
+        target: Some(target),
+    };
+    let mut it = intent("hammer");
+    it.part = Some("handle".into());
+    let d = detector();
+    let grasps = d.detect(&loc, &it).unwrap();
+    assert!(grasps.len() >= 3);
+    assert_collision_free(&grasps, &ctx);
+    let gripper = Gripper::default();
+    for (i, g) in grasps.iter().enumerate() {
+        let inside = between_fingers(g, &gripper, &region.points);
+        let on_handle = inside.iter().filter(|&&k| k < handle.len()).count();
+        assert!(on_handle >= 10, "grasp {i} holds {on_handle} handle points");
+        assert!(
+            on_handle as f32 >= 0.9 * inside.len() as f32,
+            "grasp {i} closes on {} head points",
+            inside.len() - on_handle
+        );
+        assert_eq!(g.target.as_ref().unwrap().part.as_deref(), Some("handle"));
+    }
+    loc.target = None;
+    it.part = None;
+    let any = d.detect(&loc, &it).unwrap();
+    assert!(any.iter().any(|g| {
+        let inside = between_fingers(g, &gripper, &region.points);
+        inside.iter().filter(|&&k| k >= handle.len()).count() * 2 > inside.len()
+    }));
+}
+
+#[test]
+fn deterministic_for_a_seed() {
+    let cyl = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.1, 0.002);
+    let loc = Localization::from_region(cyl);
+    let d = detector();
+    let a = d.detect(&loc, &intent("pen")).unwrap();
+    assert_eq!(a, d.detect(&loc, &intent("pen")).unwrap());
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    assert_eq!(a, pool.install(|| d.detect(&loc, &intent("pen")).unwrap()));
+    let b = d.with_seed(7).detect(&loc, &intent("pen")).unwrap();
+    assert!(!b.is_empty());
+    assert_ne!(a, b, "another seed samples other points");
+}
+
+#[test]
+fn bad_inputs_are_typed_errors() {
+    let d = detector();
+    let cyl = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.1, 0.003);
+    let loc = Localization {
+        region: cyl.clone(),
+        context: None,
+        target: Some(vec![0, cyl.len() as u32]),
+    };
+    let e = d.detect(&loc, &intent("pen")).unwrap_err();
+    assert!(matches!(e, Error::InvalidInput { .. }), "{e}");
+    let mut nan = cyl.clone();
+    nan.points[3].x = f32::NAN;
+    assert!(d.detect(&Localization::from_region(nan), &intent("pen")).is_err());
+    let mut it = intent("pen");
+    it.up = Vector3::zeros();
+    assert!(d.detect(&Localization::from_region(cyl.clone()), &it).is_err());
+    let mut bad_normals = cyl;
+    bad_normals.normals = Some(vec![Vector3::z(); 3]);
+    assert!(d.detect(&Localization::from_region(bad_normals), &intent("pen")).is_err());
+    for cfg in [
+        AntipodalConfig { voxel_m: 0.0, ..Default::default() },
+        AntipodalConfig { samples: 0, ..Default::default() },
+        AntipodalConfig { tilts_deg: vec![95.0], ..Default::default() },
+        AntipodalConfig { friction_coef: f32::NAN, ..Default::default() },
+        AntipodalConfig { width_margin_m: 0.001, ..Default::default() },
+        AntipodalConfig {
+            gripper: Gripper { max_opening_m: -1.0, ..Gripper::default() },
+            ..Default::default()
+        },
+    ] {
+        assert!(matches!(
+            AntipodalGraspDetector::new(cfg),
+            Err(GraspError::InvalidConfig { .. })
+        ));
+    }
+}
+
+/// Region normals, when given, are used (here: flipped normals make every
+/// contact non-antipodal, which lowers the scores).
+#[test]
+fn given_normals_are_used() {
+    let c = Point3::new(0.0, 0.0, 0.015);
+    let mut cyl = cylinder_surface(c, Vector3::x(), 0.015, 0.1, 0.002);
+    let outward: Vec<Vector3<f32>> = cyl
+        .points
+        .iter()
+        .map(|p| Vector3::new(0.0, p.y - c.y, p.z - c.z).normalize())
+        .collect();
+    cyl.normals = Some(outward.clone());
+    let d = detector();
+    let good = d.detect(&Localization::from_region(cyl.clone()), &intent("pen")).unwrap();
+    cyl.normals = Some(outward.iter().map(|n| -n).collect());
+    let bad = d.detect(&Localization::from_region(cyl), &intent("pen")).unwrap();
+    assert!(!good.is_empty());
+    assert!(bad.first().is_none_or(|b| b.score < good[0].score - 0.1));
+}

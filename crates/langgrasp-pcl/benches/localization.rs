@@ -1,0 +1,69 @@
+//! Criterion benches of the localization kernel (issue 3), group
+//! `localization`. The frame comes from the folder named by
+//! `LANGGRASP_BENCH_SCENE` (`depth.png`, `mask.png`, `intrinsics.json` as
+//! written by `shared/baselines/localization_peers.py --dump DIR`) when it
+//! is set, else from a generated 1280×720 table scene with a target mask of
+//! about 3 % of the image. Public API of langgrasp-core / langgrasp-pcl only.
+
+#![allow(missing_docs)] // criterion_group! generates undocumented items.
+
+mod common;
+
+use common::scene;
+use criterion::{Criterion, criterion_group, criterion_main};
+use langgrasp_core::Localizer;
+use langgrasp_pcl::{
+    DepthRange, ExpansionLocalizer, MaskLocalizer, StructuringElement, deproject_full, dilate,
+    dilate_runs,
+};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn localization(c: &mut Criterion) {
+    let s = scene();
+    let mut g = c.benchmark_group("localization");
+    for k in [5, 15, 31, 61] {
+        let se = StructuringElement::square(k).expect("kernel");
+        g.bench_function(format!("dilate_square_{k}_full"), |b| {
+            b.iter(|| dilate(black_box(&s.mask), &se))
+        });
+    }
+    for k in [15, 31] {
+        let se = StructuringElement::ellipse(k).expect("kernel");
+        g.bench_function(format!("dilate_ellipse_{k}_full"), |b| {
+            b.iter(|| dilate(black_box(&s.mask), &se))
+        });
+    }
+    let se = StructuringElement::ellipse(15).expect("kernel");
+    g.bench_function("dilate_ellipse_15_roi", |b| {
+        b.iter(|| dilate_runs(black_box(&s.mask), &se))
+    });
+    let expansion = ExpansionLocalizer::default();
+    let n = expansion
+        .localize(&s.frame, &s.mask)
+        .expect("localize")
+        .region
+        .len();
+    eprintln!("expansion_ellipse_15: {n} points");
+    g.bench_function("expansion_ellipse_15", |b| {
+        b.iter(|| expansion.localize(black_box(&s.frame), black_box(&s.mask)))
+    });
+    let mask_only = MaskLocalizer::default();
+    g.bench_function("mask_only", |b| {
+        b.iter(|| mask_only.localize(black_box(&s.frame), black_box(&s.mask)))
+    });
+    let range = DepthRange::default();
+    g.bench_function("deproject_full", |b| {
+        b.iter(|| deproject_full(black_box(&s.frame.depth), &s.frame.intrinsics, None, range))
+    });
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    targets = localization
+}
+criterion_main!(benches);

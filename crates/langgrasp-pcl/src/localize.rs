@@ -1,0 +1,286 @@
+//! The point cloud localization strategies of the paper's Table 4, the one
+//! its code really uses, and ours.
+//!
+//! | localizer | region (grasps sampled here) | context (collision checks) |
+//! |---|---|---|
+//! | [`GlobalLocalizer`] | the whole scene | the region |
+//! | [`MaskLocalizer`] | the mask's pixels (ref. \[1\]) | the region |
+//! | [`ExpansionLocalizer`] | the dilated mask (the paper, eq. 0) | the region |
+//! | [`BoxLocalizer`] | scene points in the mask points' 3-D box + margin | the region |
+//! | [`SceneContextLocalizer`] | the dilated mask | the scene near the region |
+//!
+//! Every localizer fills [`Localization::target`] with the sorted indices of
+//! the region points whose pixel is inside the *undilated* mask: grasps
+//! must close on those. An empty mask, or a mask with no valid depth, gives
+//! an `Ok` localization with an empty region (and an empty target); a mask
+//! or depth image of the wrong size is a [`langgrasp_core::Error::SizeMismatch`].
+
+use crate::deproject::{
+    Deprojected, DepthRange, check_inputs, check_mask, deproject_in_box, deproject_spans,
+};
+use crate::error::PclError;
+use crate::morph::{KernelShape, RunMask, StructuringElement, dilate_runs_in, fast_bbox};
+use langgrasp_core::{Localization, Localizer, Mask, PointCloud, Result, RgbdFrame};
+use nalgebra::Vector3;
+
+fn check(frame: &RgbdFrame, mask: &Mask) -> Result<(), PclError> {
+    check_inputs(&frame.depth, &frame.intrinsics, Some(&frame.rgb))?;
+    check_mask(mask, &frame.intrinsics)
+}
+
+fn into_localization(d: Deprojected, context: Option<PointCloud>) -> Localization {
+    Localization {
+        region: d.cloud,
+        context,
+        target: Some(d.target.unwrap_or_default()),
+    }
+}
+
+fn deproject_frame(
+    frame: &RgbdFrame,
+    range: DepthRange,
+    runs: &RunMask,
+    mask: &Mask,
+) -> Deprojected {
+    deproject_spans(
+        &frame.depth,
+        &frame.intrinsics,
+        Some(&frame.rgb),
+        range,
+        runs,
+        Some(mask),
+    )
+}
+
+/// No localization: the region is every valid pixel of the frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GlobalLocalizer {
+    /// Accepted depth range.
+    pub range: DepthRange,
+}
+
+impl Localizer for GlobalLocalizer {
+    fn name(&self) -> &str {
+        "global"
+    }
+    fn localize(&self, frame: &RgbdFrame, mask: &Mask) -> Result<Localization> {
+        check(frame, mask)?;
+        let k = &frame.intrinsics;
+        let runs = RunMask::full(k.width, k.height);
+        Ok(into_localization(
+            deproject_frame(frame, self.range, &runs, mask),
+            None,
+        ))
+    }
+}
+
+/// The mask's pixels only (the baseline of the paper's ref. \[1\]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MaskLocalizer {
+    /// Accepted depth range.
+    pub range: DepthRange,
+}
+
+impl Localizer for MaskLocalizer {
+    fn name(&self) -> &str {
+        "mask"
+    }
+    fn localize(&self, frame: &RgbdFrame, mask: &Mask) -> Result<Localization> {
+        check(frame, mask)?;
+        let runs = RunMask::from_mask(mask);
+        Ok(into_localization(
+            deproject_frame(frame, self.range, &runs, mask),
+            None,
+        ))
+    }
+}
+
+/// The paper's method: the mask dilated by a structuring element (eq. 0),
+/// deprojected straight from the dilation's runs (the fused kernel of
+/// [`crate::morph`] and [`crate::deproject`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpansionLocalizer {
+    /// The structuring element (default: OpenCV's 15 × 15 ellipse, as in
+    /// the paper's code).
+    pub element: StructuringElement,
+    /// Accepted depth range.
+    pub range: DepthRange,
+}
+
+impl Default for ExpansionLocalizer {
+    fn default() -> Self {
+        ExpansionLocalizer {
+            element: default_element(),
+            range: DepthRange::default(),
+        }
+    }
+}
+
+fn default_element() -> StructuringElement {
+    StructuringElement::build(KernelShape::Ellipse, 15)
+}
+
+impl ExpansionLocalizer {
+    /// An expansion localizer with the given structuring element.
+    pub fn new(element: StructuringElement) -> Self {
+        ExpansionLocalizer {
+            element,
+            range: DepthRange::default(),
+        }
+    }
+}
+
+/// Dilates and deprojects in one pass; inputs already checked.
+fn expand(
+    frame: &RgbdFrame,
+    mask: &Mask,
+    se: &StructuringElement,
+    range: DepthRange,
+) -> Deprojected {
+    let k = &frame.intrinsics;
+    let runs = match fast_bbox(mask) {
+        Some(bb) => dilate_runs_in(mask, bb, se),
+        None => RunMask::empty(k.width, k.height),
+    };
+    deproject_frame(frame, range, &runs, mask)
+}
+
+impl Localizer for ExpansionLocalizer {
+    fn name(&self) -> &str {
+        "expansion"
+    }
+    fn localize(&self, frame: &RgbdFrame, mask: &Mask) -> Result<Localization> {
+        check(frame, mask)?;
+        Ok(into_localization(
+            expand(frame, mask, &self.element, self.range),
+            None,
+        ))
+    }
+}
+
+/// Every scene point inside the 3-D axis-aligned bounding box of the mask's
+/// points, grown by a margin on every side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxLocalizer {
+    /// Margin added on every side of the box, metres (default 0.02).
+    pub margin_m: f32,
+    /// Accepted depth range.
+    pub range: DepthRange,
+}
+
+impl Default for BoxLocalizer {
+    fn default() -> Self {
+        BoxLocalizer {
+            margin_m: 0.02,
+            range: DepthRange::default(),
+        }
+    }
+}
+
+impl Localizer for BoxLocalizer {
+    fn name(&self) -> &str {
+        "box"
+    }
+    fn localize(&self, frame: &RgbdFrame, mask: &Mask) -> Result<Localization> {
+        check(frame, mask)?;
+        if !(self.margin_m.is_finite() && self.margin_m >= 0.0) {
+            return Err(PclError::param(
+                "margin_m",
+                format!("{} must be finite and non-negative", self.margin_m),
+            )
+            .into());
+        }
+        let k = &frame.intrinsics;
+        let mask_cloud = deproject_spans(
+            &frame.depth,
+            k,
+            None,
+            self.range,
+            &RunMask::from_mask(mask),
+            None,
+        );
+        let Some((lo, hi)) = mask_cloud.cloud.bounds() else {
+            return Ok(into_localization(
+                Deprojected::default().with_channels(),
+                None,
+            ));
+        };
+        let m = Vector3::repeat(self.margin_m);
+        let d = deproject_in_box(
+            &frame.depth,
+            k,
+            Some(&frame.rgb),
+            self.range,
+            lo - m,
+            hi + m,
+            Some(mask),
+        )?;
+        Ok(into_localization(d, None))
+    }
+}
+
+/// Ours: the region is the paper's expansion region (for grasp sampling),
+/// the context is the whole scene within `context_radius_m` of the
+/// region's bounds (for collision checks), so a grasp that would hit a
+/// neighbouring object the dilation left out is still rejected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneContextLocalizer {
+    /// The structuring element of the region (default 15 × 15 ellipse).
+    pub element: StructuringElement,
+    /// How far around the region's 3-D bounds the context reaches, metres
+    /// (default 0.10: the reach of a parallel gripper around a grasp point).
+    pub context_radius_m: f32,
+    /// Accepted depth range.
+    pub range: DepthRange,
+}
+
+impl Default for SceneContextLocalizer {
+    fn default() -> Self {
+        SceneContextLocalizer {
+            element: default_element(),
+            context_radius_m: 0.10,
+            range: DepthRange::default(),
+        }
+    }
+}
+
+impl Localizer for SceneContextLocalizer {
+    fn name(&self) -> &str {
+        "scene-context"
+    }
+    fn localize(&self, frame: &RgbdFrame, mask: &Mask) -> Result<Localization> {
+        check(frame, mask)?;
+        if !(self.context_radius_m.is_finite() && self.context_radius_m >= 0.0) {
+            return Err(PclError::param(
+                "context_radius_m",
+                format!("{} must be finite and non-negative", self.context_radius_m),
+            )
+            .into());
+        }
+        let region = expand(frame, mask, &self.element, self.range);
+        let Some((lo, hi)) = region.cloud.bounds() else {
+            let empty = Deprojected::default().with_channels().cloud;
+            return Ok(into_localization(region, Some(empty)));
+        };
+        let m = Vector3::repeat(self.context_radius_m);
+        let ctx = deproject_in_box(
+            &frame.depth,
+            &frame.intrinsics,
+            Some(&frame.rgb),
+            self.range,
+            lo - m,
+            hi + m,
+            None,
+        )?;
+        Ok(into_localization(region, Some(ctx.cloud)))
+    }
+}
+
+impl Deprojected {
+    /// An empty result with the channels every localizer fills (pixels and colours).
+    fn with_channels(mut self) -> Self {
+        self.cloud.pixels.get_or_insert_with(Vec::new);
+        self.cloud.colors.get_or_insert_with(Vec::new);
+        self
+    }
+}

@@ -1,0 +1,621 @@
+//! Binary dilation (the paper's eq. 0) with square and elliptical
+//! structuring elements of any odd size.
+//!
+//! ```text
+//! D(I, S)(x, y) = max over (m, n) ∈ S of I(x + m, y + n)
+//! ```
+//!
+//! with pixels outside the image counting as 0 (OpenCV's default border for
+//! `cv2.dilate`). The structuring elements are exactly OpenCV's
+//! `getStructuringElement(MORPH_RECT | MORPH_ELLIPSE, (k, k))`.
+//!
+//! ## Algorithm (cost per pixel independent of the kernel size)
+//!
+//! Both shapes are symmetric "row-span" kernels: the kernel row at vertical
+//! offset `dy` is the span `|dx| ≤ w(|dy|)`, with `w` non-increasing in
+//! `|dy|` (`w ≡ r` for the square). For such a kernel
+//!
+//! ```text
+//! D(x, y) = 1  ⇔  ∃ x' : d(x', y) ≤ r  and  |x − x'| ≤ w(d(x', y))
+//! ```
+//!
+//! where `d(x', y)` is the vertical distance from `(x', y)` to the nearest
+//! mask pixel in column `x'` (the best row offset for column `x'` is the
+//! nearest one, because `w` only shrinks with `|dy|`). So:
+//!
+//! 1. work only in the mask's bounding box grown by the radius `r`
+//!    (the ROI); outside it the result is 0;
+//! 2. two vertical sweeps (up, then down) compute `d` for every ROI pixel:
+//!    `O(1)` per pixel, vectorised across the row;
+//! 3. per row, the columns with `d ≤ r` form runs `[s, e)`; each run dilates
+//!    to the single span `[s − L, e + R)` with
+//!    `L = max_{x' ∈ [s, s+r]} w(d(x')) − (x' − s)` (and `R` symmetrically),
+//!    found by a scan of at most `r + 1` pixels that stops as soon as no
+//!    later pixel can do better (for the square, and inside any mask, at
+//!    the first pixel).
+//!
+//! The output is a run-length mask ([`RunMask`]): a few spans per row.
+//! [`dilate`] paints them into a full-frame [`Mask`]; the fused localization
+//! path ([`crate::deproject`]) deprojects the spans directly without ever
+//! materialising the dilated image.
+
+use crate::error::PclError;
+use langgrasp_core::{Mask, PixelBox};
+use serde::{Deserialize, Serialize};
+
+/// The largest structuring element size accepted (`r ≤ 16383`, so vertical
+/// distances fit in `u16`).
+pub const MAX_KERNEL_SIZE: u32 = 32767;
+
+/// The shape of a structuring element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum KernelShape {
+    /// A full `k × k` square (`cv2.MORPH_RECT`).
+    Square,
+    /// OpenCV's digital ellipse inscribed in the `k × k` box
+    /// (`cv2.MORPH_ELLIPSE`).
+    Ellipse,
+}
+
+/// A square or elliptical structuring element of odd size `k = 2r + 1`,
+/// stored as the half-width `w(|dy|)` of each kernel row.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct StructuringElement {
+    shape: KernelShape,
+    size: u32,
+    /// `half_widths[a]` = half-width of the kernel rows at `dy = ±a`, `a ∈ 0..=r`.
+    half_widths: Vec<u16>,
+}
+
+impl StructuringElement {
+    /// A structuring element of the given shape and odd size `k ≥ 1`.
+    ///
+    /// The ellipse reproduces OpenCV's `getStructuringElement(MORPH_ELLIPSE,
+    /// (k, k))` exactly: with `r = c = k / 2`, the row at `dy` spans
+    /// `|dx| ≤ round_half_even(c · sqrt((r² − dy²) / r²))`, evaluated in
+    /// `f64` in OpenCV's order of operations; `k = 1` is the single pixel.
+    ///
+    /// # Errors
+    /// [`PclError::InvalidKernel`] for `k = 0`, even `k`, or `k >`
+    /// [`MAX_KERNEL_SIZE`].
+    pub fn new(shape: KernelShape, size: u32) -> Result<Self, PclError> {
+        let bad = |reason| Err(PclError::InvalidKernel { size, reason });
+        if size == 0 {
+            return bad("the size must be at least 1");
+        }
+        if size.is_multiple_of(2) {
+            return bad("the size must be odd (the kernel is centred on its anchor)");
+        }
+        if size > MAX_KERNEL_SIZE {
+            return bad("the size exceeds MAX_KERNEL_SIZE");
+        }
+        Ok(Self::build(shape, size))
+    }
+
+    /// Builds an element whose size is known to be valid (odd, ≤ MAX_KERNEL_SIZE).
+    pub(crate) fn build(shape: KernelShape, size: u32) -> Self {
+        let r = size / 2;
+        let half_widths = match shape {
+            _ if r == 0 => vec![0],
+            KernelShape::Square => vec![r as u16; r as usize + 1],
+            KernelShape::Ellipse => {
+                let (rf, c) = (f64::from(r), f64::from(r));
+                let inv_r2 = 1.0 / (rf * rf);
+                (0..=r)
+                    .map(|dy| {
+                        let dy = i64::from(dy);
+                        let ri = i64::from(r);
+                        let dx = (c * (((ri * ri - dy * dy) as f64) * inv_r2).sqrt())
+                            .round_ties_even()
+                            .clamp(0.0, c);
+                        dx as u16
+                    })
+                    .collect()
+            }
+        };
+        StructuringElement {
+            shape,
+            size,
+            half_widths,
+        }
+    }
+
+    /// A `k × k` square.
+    pub fn square(size: u32) -> Result<Self, PclError> {
+        Self::new(KernelShape::Square, size)
+    }
+
+    /// OpenCV's `k × k` ellipse.
+    pub fn ellipse(size: u32) -> Result<Self, PclError> {
+        Self::new(KernelShape::Ellipse, size)
+    }
+
+    /// The shape.
+    pub fn shape(&self) -> KernelShape {
+        self.shape
+    }
+
+    /// The size `k` (width = height) in pixels.
+    pub fn size(&self) -> u32 {
+        self.size
+    }
+
+    /// The radius `r = k / 2`.
+    pub fn radius(&self) -> u32 {
+        self.size / 2
+    }
+
+    /// The half-width of the kernel row at vertical offset `dy`, `None` when
+    /// `|dy| > r`.
+    pub fn half_width(&self, dy: i32) -> Option<u32> {
+        self.half_widths
+            .get(dy.unsigned_abs() as usize)
+            .map(|&w| u32::from(w))
+    }
+
+    /// Whether offset `(dx, dy)` belongs to the kernel.
+    pub fn contains(&self, dx: i32, dy: i32) -> bool {
+        self.half_width(dy).is_some_and(|w| dx.unsigned_abs() <= w)
+    }
+
+    /// The kernel as a `k × k` row-major 0/1 matrix (OpenCV's layout).
+    pub fn to_matrix(&self) -> Vec<u8> {
+        let k = self.size as i32;
+        let r = k / 2;
+        let mut m = Vec::with_capacity((k * k) as usize);
+        for i in 0..k {
+            for j in 0..k {
+                m.push(u8::from(self.contains(j - r, i - r)));
+            }
+        }
+        m
+    }
+}
+
+/// A binary image stored as runs: for each row of `v_min..v_max`, sorted,
+/// disjoint, non-touching spans `[start, end)` of inside columns.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct RunMask {
+    width: u32,
+    height: u32,
+    v_min: u32,
+    /// `row_starts[i]..row_starts[i + 1]` index the spans of row `v_min + i`.
+    row_starts: Vec<u32>,
+    spans: Vec<[u32; 2]>,
+}
+
+impl RunMask {
+    /// An empty run mask of the given image size.
+    pub fn empty(width: u32, height: u32) -> Self {
+        RunMask {
+            width,
+            height,
+            v_min: 0,
+            row_starts: vec![0],
+            spans: Vec::new(),
+        }
+    }
+
+    /// The whole `width × height` image as one span per row.
+    pub fn full(width: u32, height: u32) -> Self {
+        if width == 0 || height == 0 {
+            return Self::empty(width, height);
+        }
+        RunMask {
+            width,
+            height,
+            v_min: 0,
+            row_starts: (0..=height).collect(),
+            spans: vec![[0, width]; height as usize],
+        }
+    }
+
+    /// The rectangle `[u0, u1) × [v0, v1)` (clipped to the image) as one
+    /// span per row.
+    pub fn rect(width: u32, height: u32, u0: u32, v0: u32, u1: u32, v1: u32) -> Self {
+        let (u1, v1) = (u1.min(width), v1.min(height));
+        if u0 >= u1 || v0 >= v1 {
+            return Self::empty(width, height);
+        }
+        RunMask {
+            width,
+            height,
+            v_min: v0,
+            row_starts: (0..=v1 - v0).collect(),
+            spans: vec![[u0, u1]; (v1 - v0) as usize],
+        }
+    }
+
+    /// Run-length encodes a mask (only its bounding box is scanned after a
+    /// word-at-a-time search for the box).
+    pub fn from_mask(mask: &Mask) -> Self {
+        let (w, h) = (mask.width(), mask.height());
+        let Some(bb) = fast_bbox(mask) else {
+            return Self::empty(w, h);
+        };
+        let mut out = RunMask {
+            width: w,
+            height: h,
+            v_min: bb.v_min,
+            row_starts: Vec::with_capacity(bb.height() as usize + 1),
+            spans: Vec::new(),
+        };
+        out.row_starts.push(0);
+        let data = mask.data();
+        for v in bb.v_min..bb.v_max {
+            let row = v as usize * w as usize;
+            let cols = &data[row + bb.u_min as usize..row + bb.u_max as usize];
+            for_each_run(cols, |s, e| {
+                out.spans.push([s as u32 + bb.u_min, e as u32 + bb.u_min]);
+            });
+            out.row_starts.push(out.spans.len() as u32);
+        }
+        out
+    }
+
+    /// Image width in pixels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Image height in pixels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The rows that hold spans, `(v, spans)`, top to bottom (rows without
+    /// spans inside the range are yielded with an empty slice).
+    pub fn rows(&self) -> impl Iterator<Item = (u32, &[[u32; 2]])> + '_ {
+        self.row_starts.windows(2).enumerate().map(|(i, w)| {
+            (
+                self.v_min + i as u32,
+                &self.spans[w[0] as usize..w[1] as usize],
+            )
+        })
+    }
+
+    /// All spans, row by row.
+    pub fn span_count(&self) -> usize {
+        self.spans.len()
+    }
+
+    /// Number of inside pixels.
+    pub fn count(&self) -> usize {
+        self.spans.iter().map(|s| (s[1] - s[0]) as usize).sum()
+    }
+
+    /// Whether no pixel is inside.
+    pub fn is_empty(&self) -> bool {
+        self.spans.is_empty()
+    }
+
+    /// Whether `(u, v)` is inside.
+    pub fn get(&self, u: u32, v: u32) -> bool {
+        let Some(i) = v.checked_sub(self.v_min) else {
+            return false;
+        };
+        let i = i as usize;
+        if i + 1 >= self.row_starts.len() {
+            return false;
+        }
+        let row = &self.spans[self.row_starts[i] as usize..self.row_starts[i + 1] as usize];
+        let j = row.partition_point(|s| s[1] <= u);
+        row.get(j).is_some_and(|s| s[0] <= u)
+    }
+
+    /// The tight bounding box of the inside pixels.
+    pub fn bbox(&self) -> Option<PixelBox> {
+        let mut b: Option<PixelBox> = None;
+        for (v, spans) in self.rows() {
+            let (Some(first), Some(last)) = (spans.first(), spans.last()) else {
+                continue;
+            };
+            b = Some(match b {
+                None => PixelBox {
+                    u_min: first[0],
+                    v_min: v,
+                    u_max: last[1],
+                    v_max: v + 1,
+                },
+                Some(bb) => PixelBox {
+                    u_min: bb.u_min.min(first[0]),
+                    v_min: bb.v_min,
+                    u_max: bb.u_max.max(last[1]),
+                    v_max: v + 1,
+                },
+            });
+        }
+        b
+    }
+
+    /// Paints the runs into a full-frame [`Mask`].
+    pub fn to_mask(&self) -> Mask {
+        let w = self.width as usize;
+        let mut data = vec![0u8; w * self.height as usize];
+        for (v, spans) in self.rows() {
+            let row = v as usize * w;
+            for s in spans {
+                data[row + s[0] as usize..row + s[1] as usize].fill(1);
+            }
+        }
+        // The length is right by construction; fall back to an empty mask
+        // rather than panic should that ever change.
+        Mask::from_vec(self.width, self.height, data)
+            .unwrap_or_else(|_| Mask::new(self.width, self.height))
+    }
+}
+
+/// Dilates `mask` by `se` into a full-frame mask (see the module docs).
+pub fn dilate(mask: &Mask, se: &StructuringElement) -> Mask {
+    dilate_runs(mask, se).to_mask()
+}
+
+/// Dilates `mask` by `se`, returning the result as runs: only the mask's
+/// bounding box grown by the kernel radius is touched.
+pub fn dilate_runs(mask: &Mask, se: &StructuringElement) -> RunMask {
+    let (w, h) = (mask.width(), mask.height());
+    let Some(bb) = fast_bbox(mask) else {
+        return RunMask::empty(w, h);
+    };
+    dilate_runs_in(mask, bb, se)
+}
+
+/// [`dilate_runs`] with the mask's bounding box already known.
+pub(crate) fn dilate_runs_in(mask: &Mask, bb: PixelBox, se: &StructuringElement) -> RunMask {
+    let (w, h) = (mask.width(), mask.height());
+    let r = se.radius();
+    let roi = bb.grow(r, w, h);
+    let bw = bb.width() as usize;
+    let rows = roi.height() as usize;
+    let data = mask.data();
+    let wu = w as usize;
+    let col0 = bb.u_min as usize;
+    let mask_row = |v: u32| &data[v as usize * wu + col0..v as usize * wu + col0 + bw];
+
+    // Sweep 1 (bottom-up): distance to the nearest mask pixel at or below.
+    let mut dist = vec![u16::MAX; rows * bw];
+    let mut run = vec![u16::MAX; bw];
+    for v in (roi.v_min..roi.v_max).rev() {
+        let i = (v - roi.v_min) as usize;
+        if v >= bb.v_min && v < bb.v_max {
+            for (d, &m) in run.iter_mut().zip(mask_row(v)) {
+                *d = if m != 0 { 0 } else { d.saturating_add(1) };
+            }
+        } else {
+            for d in run.iter_mut() {
+                *d = d.saturating_add(1);
+            }
+        }
+        dist[i * bw..(i + 1) * bw].copy_from_slice(&run);
+    }
+
+    // Sweep 2 (top-down): combine with the distance above, then turn each
+    // row into spans.
+    let hw = &se.half_widths;
+    let r16 = r as u16;
+    let mut out = RunMask {
+        width: w,
+        height: h,
+        v_min: roi.v_min,
+        row_starts: Vec::with_capacity(rows + 1),
+        spans: Vec::with_capacity(rows * 2),
+    };
+    out.row_starts.push(0);
+    run.fill(u16::MAX);
+    let mut inside = vec![0u8; bw];
+    for v in roi.v_min..roi.v_max {
+        let i = (v - roi.v_min) as usize;
+        let drow = &mut dist[i * bw..(i + 1) * bw];
+        if v >= bb.v_min && v < bb.v_max {
+            for ((d, up), &m) in drow.iter_mut().zip(run.iter_mut()).zip(mask_row(v)) {
+                *up = if m != 0 { 0 } else { up.saturating_add(1) };
+                *d = (*d).min(*up);
+            }
+        } else {
+            for (d, up) in drow.iter_mut().zip(run.iter_mut()) {
+                *up = up.saturating_add(1);
+                *d = (*d).min(*up);
+            }
+        }
+        for (b, &d) in inside.iter_mut().zip(drow.iter()) {
+            *b = u8::from(d <= r16);
+        }
+        let drow = &*drow;
+        let row_begin = out.spans.len();
+        for_each_run(&inside, |s, e| {
+            // Left reach: max over x' ∈ [s, min(e, s + r + 1)) of w(d(x')) − (x' − s).
+            let mut left = 0u32;
+            for (off, &d) in drow[s..e.min(s + r as usize + 1)].iter().enumerate() {
+                let off = off as u32;
+                if r.saturating_sub(off) <= left {
+                    break;
+                }
+                left = left.max(u32::from(hw[d as usize]).saturating_sub(off));
+            }
+            let mut right = 0u32;
+            let lo = s.max(e.saturating_sub(r as usize + 1));
+            for (off, &d) in drow[lo..e].iter().rev().enumerate() {
+                let off = off as u32;
+                if r.saturating_sub(off) <= right {
+                    break;
+                }
+                right = right.max(u32::from(hw[d as usize]).saturating_sub(off));
+            }
+            let a = (col0 + s) as u32;
+            let a = a.saturating_sub(left);
+            let b = ((col0 + e) as u32 + right).min(w);
+            push_span(&mut out.spans, row_begin, [a, b]);
+        });
+        out.row_starts.push(out.spans.len() as u32);
+    }
+    out
+}
+
+/// Appends a span to the current row (`spans[row_begin..]`), merging it with
+/// earlier spans of the row that it overlaps or touches.
+fn push_span(spans: &mut Vec<[u32; 2]>, row_begin: usize, mut s: [u32; 2]) {
+    while spans.len() > row_begin {
+        let last = spans[spans.len() - 1];
+        if s[0] <= last[1] {
+            s = [s[0].min(last[0]), s[1].max(last[1])];
+            spans.pop();
+        } else {
+            break;
+        }
+    }
+    spans.push(s);
+}
+
+/// Calls `f(start, end)` for each maximal run of non-zero bytes of `row`,
+/// skipping eight bytes at a time over uniform stretches.
+pub(crate) fn for_each_run(row: &[u8], mut f: impl FnMut(usize, usize)) {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let n = row.len();
+    let mut i = 0;
+    let mut start: Option<usize> = None;
+    while i < n {
+        if i + 8 <= n {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&row[i..i + 8]);
+            let word = u64::from_ne_bytes(b);
+            match start {
+                None if word == 0 => {
+                    i += 8;
+                    continue;
+                }
+                Some(_) if word & ONES == ONES && (word & !ONES) == 0 => {
+                    i += 8;
+                    continue;
+                }
+                _ => {}
+            }
+        }
+        let on = row[i] != 0;
+        match (start, on) {
+            (None, true) => start = Some(i),
+            (Some(s), false) => {
+                f(s, i);
+                start = None;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    if let Some(s) = start {
+        f(s, n);
+    }
+}
+
+/// The tight bounding box of a mask, found by OR-reducing each row in
+/// 8-byte words (vectorised) and scanning only the rows that hold pixels.
+pub fn fast_bbox(mask: &Mask) -> Option<PixelBox> {
+    let w = mask.width() as usize;
+    if w == 0 {
+        return None;
+    }
+    let data = mask.data();
+    let mut rows = data.chunks_exact(w).enumerate().filter(|(_, r)| any_set(r));
+    let (v_min, first_row) = rows.next()?;
+    let mut v_max = v_min;
+    let mut u_min = first_set(first_row).unwrap_or(0);
+    let mut u_max = last_set(first_row).map_or(0, |p| p + 1);
+    for (v, row) in rows {
+        v_max = v;
+        if u_min > 0
+            && let Some(p) = first_set(&row[..u_min])
+        {
+            u_min = p;
+        }
+        if u_max < w
+            && let Some(p) = last_set(&row[u_max..])
+        {
+            u_max += p + 1;
+        }
+    }
+    Some(PixelBox {
+        u_min: u_min as u32,
+        v_min: v_min as u32,
+        u_max: u_max as u32,
+        v_max: v_max as u32 + 1,
+    })
+}
+
+/// Loads 8 bytes as a word (the caller passes exactly 8).
+#[inline]
+fn word(c: &[u8]) -> u64 {
+    let mut b = [0u8; 8];
+    b.copy_from_slice(c);
+    u64::from_le_bytes(b)
+}
+
+/// Whether any byte is non-zero: an OR-reduction in 64-byte blocks
+/// (vectorised), exiting at the first non-empty block.
+#[inline]
+fn any_set(row: &[u8]) -> bool {
+    let mut blocks = row.chunks_exact(64);
+    for blk in &mut blocks {
+        let acc = blk.chunks_exact(8).fold(0u64, |a, c| a | word(c));
+        if acc != 0 {
+            return true;
+        }
+    }
+    blocks.remainder().iter().fold(0u8, |a, &b| a | b) != 0
+}
+
+/// Index of the first non-zero byte, word by word.
+#[inline]
+fn first_set(row: &[u8]) -> Option<usize> {
+    let mut words = row.chunks_exact(8);
+    for (i, c) in (&mut words).enumerate() {
+        let x = word(c);
+        if x != 0 {
+            return Some(8 * i + (x.trailing_zeros() / 8) as usize);
+        }
+    }
+    let base = row.len() - words.remainder().len();
+    words
+        .remainder()
+        .iter()
+        .position(|&b| b != 0)
+        .map(|p| base + p)
+}
+
+/// Index of the last non-zero byte, word by word from the end.
+#[inline]
+fn last_set(row: &[u8]) -> Option<usize> {
+    let mut words = row.rchunks_exact(8);
+    for (i, c) in (&mut words).enumerate() {
+        let x = word(c);
+        if x != 0 {
+            return Some(row.len() - 8 * i - 1 - (x.leading_zeros() / 8) as usize);
+        }
+    }
+    words.remainder().iter().rposition(|&b| b != 0)
+}
+
+/// The definition of eq. (0), pixel by pixel: `O(w · h · k²)`. The reference
+/// the fast path is tested against; use [`dilate`] in real code.
+pub fn dilate_reference(mask: &Mask, se: &StructuringElement) -> Mask {
+    let (w, h) = (mask.width() as i64, mask.height() as i64);
+    let r = i64::from(se.radius());
+    Mask::from_fn(mask.width(), mask.height(), |u, v| {
+        for dy in -r..=r {
+            let y = i64::from(v) + dy;
+            if y < 0 || y >= h {
+                continue;
+            }
+            for dx in -r..=r {
+                let x = i64::from(u) + dx;
+                if x >= 0
+                    && x < w
+                    && se.contains(dx as i32, dy as i32)
+                    && mask.get(x as u32, y as u32)
+                {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}

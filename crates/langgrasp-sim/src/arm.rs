@@ -1,0 +1,355 @@
+//! An [`ArmBackend`] that acts on the simulated world and judges each action.
+//!
+//! - **Grasp**: the grasp is judged ([`crate::judge`]); on success the item
+//!   is attached to the gripper and lifted straight up by `lift_m` (the lift
+//!   is checked in four steps: item and gripper must not hit anything, e.g.
+//!   the shelf above).
+//! - **Place**: the item moves with the gripper to the release pose (it must
+//!   not be inside anything there), is released, levelled onto its nearest
+//!   resting orientation and dropped straight down onto whatever is below:
+//!   the table, a shelf, or a container (recorded in a [`PlaceRecord`]).
+//! - **Handover**: the item moves to the handover pose; the part pointing
+//!   toward the user is recorded ([`HandoverRecord`]) and the item leaves
+//!   the scene.
+//! - **Open** drops a held item where it is; **Stop** does nothing.
+//!
+//! Every command is first checked with [`Workspace::check_command`].
+//! Failures are [`Error::ArmFailed`] with core's [`ArmFailure`].
+
+use crate::convert;
+use crate::judge::{self, GraspOutcome};
+use crate::world::{
+    BodyKind, Geometry, HandoverRecord, HeldObject, ObjectStatus, PlaceRecord, SimWorld,
+    WorldEvent, WorldState, first_intersection, inside, settle,
+};
+use langgrasp_core::{
+    ArmBackend, ArmCommand, ArmFailure, ArmReport, Error, Gripper, Result, Workspace,
+};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use parry3d::shape::Cuboid;
+use std::sync::Arc;
+
+/// The simulated arm. Shares its [`SimWorld`] with the camera.
+#[derive(Debug, Clone)]
+pub struct SimArm {
+    world: Arc<SimWorld>,
+    workspace: Workspace,
+    mu: f32,
+}
+
+fn failed(action: &str, failure: ArmFailure) -> Error {
+    Error::ArmFailed {
+        action: action.into(),
+        failure,
+    }
+}
+
+/// First body touched by the gripper boxes at `pose` (opening `width_m`,
+/// depth `depth_m`), skipping the held item.
+fn gripper_hits(
+    geo: &Geometry,
+    gripper: &Gripper,
+    pose: &Isometry3<f32>,
+    width_m: f32,
+    depth_m: f32,
+    skip: usize,
+) -> Option<String> {
+    let b = gripper.boxes(width_m.min(gripper.max_opening_m), depth_m);
+    for bx in [b.left_finger, b.right_finger, b.palm] {
+        let p = convert::pose(&(pose * Translation3::from(bx.center.coords)));
+        let cub = Cuboid::new(convert::vec(&bx.half_extents));
+        if let Some(i) = first_intersection(geo, &p, &cub, Some(skip)) {
+            return Some(geo.bodies[i].name.clone());
+        }
+    }
+    None
+}
+
+impl SimArm {
+    /// An arm on `world` with the default workspace and μ = 0.5.
+    pub fn new(world: Arc<SimWorld>) -> Self {
+        SimArm {
+            world,
+            workspace: Workspace::default(),
+            mu: judge::DEFAULT_MU,
+        }
+    }
+    /// Uses another workspace.
+    pub fn with_workspace(mut self, workspace: Workspace) -> Self {
+        self.workspace = workspace;
+        self
+    }
+    /// Uses another friction coefficient.
+    pub fn with_mu(mut self, mu: f32) -> Self {
+        self.mu = mu;
+        self
+    }
+    /// The friction coefficient.
+    pub fn mu(&self) -> f32 {
+        self.mu
+    }
+    /// The world.
+    pub fn world(&self) -> &Arc<SimWorld> {
+        &self.world
+    }
+
+    fn grasp(
+        &self,
+        s: &mut WorldState,
+        grasp: &langgrasp_core::Grasp,
+        lift_m: f32,
+        force_n: f32,
+    ) -> Result<ArmReport> {
+        if let Some(h) = &s.held {
+            return Err(failed(
+                "grasp",
+                ArmFailure::Unreachable {
+                    reason: format!("the gripper already holds the {}", h.name),
+                },
+            ));
+        }
+        let gripper = self.world.gripper();
+        let geo = s.geometry();
+        let j = judge::judge(
+            &geo,
+            &gripper,
+            grasp,
+            grasp.target.as_ref(),
+            self.mu,
+            force_n,
+        );
+        let GraspOutcome::Success = j.outcome else {
+            return Err(failed(
+                "grasp",
+                j.failure().cloned().unwrap_or(ArmFailure::MissedTarget),
+            ));
+        };
+        let Some(k) = j.instance.filter(|&k| k < s.models.len()) else {
+            return Err(failed("grasp", ArmFailure::MissedTarget));
+        };
+        let model = s.models[k].clone();
+        let oig = grasp.pose.inverse() * s.scene.objects[k].pose;
+        let shape: &dyn parry3d::shape::Shape = &*model.compound;
+        for step in 1..=4 {
+            let g = Isometry3::from_parts(
+                Translation3::from(
+                    grasp.pose.translation.vector + Vector3::z() * (lift_m * step as f32 / 4.0),
+                ),
+                grasp.pose.rotation,
+            );
+            let obj = convert::pose(&(g * oig));
+            if let Some(i) = first_intersection(&geo, &obj, shape, Some(k)) {
+                return Err(failed(
+                    "grasp",
+                    ArmFailure::Collision {
+                        with: geo.bodies[i].name.clone(),
+                    },
+                ));
+            }
+            if let Some(with) = gripper_hits(&geo, &gripper, &g, grasp.width_m, grasp.depth_m, k) {
+                return Err(failed("grasp", ArmFailure::Collision { with }));
+            }
+        }
+        let lifted = Isometry3::from_parts(
+            Translation3::from(grasp.pose.translation.vector + Vector3::z() * lift_m),
+            grasp.pose.rotation,
+        );
+        let part = j.part.clone().unwrap_or_default();
+        s.scene.objects[k].pose = lifted * oig;
+        s.status[k] = ObjectStatus::Held;
+        s.held = Some(HeldObject {
+            instance: k,
+            name: model.name().to_string(),
+            part: part.clone(),
+            gripper_pose: lifted,
+            object_in_gripper: oig,
+            depth_m: grasp.depth_m,
+        });
+        s.events.push(WorldEvent::Grasped {
+            instance: k,
+            object: model.name().to_string(),
+            part: part.clone(),
+        });
+        s.touch();
+        Ok(ArmReport {
+            holding: Some(model.name().to_string()),
+            gripper_width_m: j.contact_width_m,
+            message: format!(
+                "grasped the {} by its {part} and lifted it {:.2} m",
+                model.name(),
+                lift_m
+            ),
+        })
+    }
+
+    /// Moves the held item with the gripper to `pose`, checking it is free there.
+    fn carry(
+        &self,
+        s: &mut WorldState,
+        action: &str,
+        pose: &Isometry3<f32>,
+    ) -> Result<(HeldObject, Isometry3<f32>)> {
+        let Some(held) = s.held.clone() else {
+            return Err(failed(action, ArmFailure::NothingHeld));
+        };
+        let k = held.instance;
+        let obj = pose * held.object_in_gripper;
+        let geo = s.geometry();
+        let model = s.models[k].clone();
+        let shape: &dyn parry3d::shape::Shape = &*model.compound;
+        if let Some(i) = first_intersection(&geo, &convert::pose(&obj), shape, Some(k)) {
+            return Err(failed(
+                action,
+                ArmFailure::Collision {
+                    with: geo.bodies[i].name.clone(),
+                },
+            ));
+        }
+        s.scene.objects[k].pose = obj;
+        if let Some(h) = &mut s.held {
+            h.gripper_pose = *pose;
+        }
+        s.touch();
+        Ok((held, obj))
+    }
+
+    /// Releases the held item at its current pose and lets it settle.
+    fn release(&self, s: &mut WorldState, action: &str) -> Result<ArmReport> {
+        let Some(held) = s.held.clone() else {
+            return Err(failed(action, ArmFailure::NothingHeld));
+        };
+        let k = held.instance;
+        let geo = s.geometry();
+        let model = s.models[k].clone();
+        let (pose, support) = settle(&geo, &model, k, &s.scene.objects[k].pose)
+            .map_err(|reason| failed(action, ArmFailure::Unreachable { reason }))?;
+        let body = &geo.bodies[support];
+        let (lo, hi) = model.aabb_m(&pose);
+        let mid = nalgebra::center(&lo, &hi);
+        let container = match body.kind {
+            BodyKind::Object(c) if s.models[c].info().accepts_items && inside(body, &mid) => {
+                Some(body.name.clone())
+            }
+            _ => None,
+        };
+        let record = PlaceRecord {
+            instance: k,
+            object: model.name().to_string(),
+            support: body.name.clone(),
+            inside: container.clone(),
+            pose,
+        };
+        s.scene.objects[k].pose = pose;
+        s.status[k] = ObjectStatus::InScene;
+        s.held = None;
+        s.events.push(WorldEvent::Placed(record));
+        s.touch();
+        let wher = match &container {
+            Some(c) => format!("in the {c}"),
+            None => format!("on the {}", body.name),
+        };
+        Ok(ArmReport {
+            holding: None,
+            gripper_width_m: None,
+            message: format!("placed the {} {wher}", model.name()),
+        })
+    }
+
+    fn handover(
+        &self,
+        s: &mut WorldState,
+        pose: &Isometry3<f32>,
+        user: &Point3<f32>,
+    ) -> Result<ArmReport> {
+        let (held, obj) = self.carry(s, "handover", pose)?;
+        let k = held.instance;
+        let model = s.models[k].clone();
+        let toward = (user - Point3::from(pose.translation.vector))
+            .try_normalize(1e-6)
+            .unwrap_or_else(Vector3::x);
+        let grip = Point3::from(pose.translation.vector);
+        let mut best = (f32::NEG_INFINITY, model.parts()[0]);
+        for (c, name) in model.part_centroids().iter().zip(model.parts()) {
+            let d = (obj * c - grip).dot(&toward);
+            if d > best.0 {
+                best = (d, name);
+            }
+        }
+        let record = HandoverRecord {
+            instance: k,
+            object: model.name().to_string(),
+            grasped_part: held.part.clone(),
+            part_toward_user: best.1.to_string(),
+            user_position: *user,
+            pose: obj,
+        };
+        s.status[k] = ObjectStatus::WithUser;
+        s.held = None;
+        s.events.push(WorldEvent::HandedOver(record));
+        s.touch();
+        Ok(ArmReport {
+            holding: None,
+            gripper_width_m: None,
+            message: format!(
+                "handed over the {} held by its {}: the {} points to the user",
+                model.name(),
+                held.part,
+                best.1
+            ),
+        })
+    }
+}
+
+impl ArmBackend for SimArm {
+    fn name(&self) -> &str {
+        "sim"
+    }
+    fn workspace(&self) -> Workspace {
+        self.workspace
+    }
+    fn execute(&self, command: &ArmCommand) -> Result<ArmReport> {
+        self.workspace.check_command(command)?;
+        let mut s = self.world.lock();
+        match command {
+            ArmCommand::Grasp {
+                grasp,
+                lift_m,
+                motion,
+            } => self.grasp(&mut s, grasp, *lift_m, motion.force_n),
+            ArmCommand::Place { pose, .. } => {
+                self.carry(&mut s, "place", pose)?;
+                self.release(&mut s, "place")
+            }
+            ArmCommand::Handover {
+                pose,
+                user_position,
+                ..
+            } => self.handover(&mut s, pose, user_position),
+            ArmCommand::Open => {
+                if s.held.is_some() {
+                    self.release(&mut s, "open")
+                } else {
+                    Ok(ArmReport {
+                        holding: None,
+                        gripper_width_m: None,
+                        message: "opened (nothing held)".into(),
+                    })
+                }
+            }
+            ArmCommand::Stop => Ok(ArmReport {
+                holding: s.held.as_ref().map(|h| h.name.clone()),
+                gripper_width_m: None,
+                message: "stopped".into(),
+            }),
+            _ => Err(failed(
+                command.name(),
+                ArmFailure::Driver {
+                    reason: "command not supported by the simulator".into(),
+                },
+            )),
+        }
+    }
+    fn stop(&self) -> Result<()> {
+        Ok(())
+    }
+}
