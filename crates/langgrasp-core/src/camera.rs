@@ -111,7 +111,7 @@ impl CameraIntrinsics {
     /// `None` when it is not in front of the camera.
     #[inline]
     pub fn project(&self, p: &Point3<f32>) -> Option<(f32, f32)> {
-        if !(p.z > 0.0) || !p.coords.iter().all(|c| c.is_finite()) {
+        if !p.coords.iter().all(|c| c.is_finite()) || p.z <= 0.0 {
             return None;
         }
         Some((

@@ -16,7 +16,7 @@
 //!
 //! Every trait is object-safe, `Send + Sync`, and implemented for `Box<T>`
 //! and `Arc<T>`. Reference implementations that are useful as they are live
-//! in [`reference`]: a parser that replays recorded replies and an arm that
+//! in [`reference`](mod@reference): a parser that replays recorded replies and an arm that
 //! records the commands it is sent.
 
 pub mod arm;

@@ -100,5 +100,11 @@ fn generate() -> Scene {
     });
     let rgb = shade(&depth);
     let frame = RgbdFrame::new(rgb, depth, k, Isometry3::identity()).expect("frame");
+    eprintln!(
+        "generated scene: {} mask px ({:.2} %), {} valid depth px",
+        mask.count(),
+        100.0 * mask.count() as f64 / k.pixel_count() as f64,
+        frame.depth.valid_count()
+    );
     Scene { frame, mask }
 }
