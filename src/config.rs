@@ -5,7 +5,7 @@
 //!
 //! ```toml
 //! [localizer]
-//! strategy = "expansion"   # global | mask | expansion | box | scene-context
+//! strategy = "scene-context" # global | mask | expansion | box | scene-context
 //! kernel = "ellipse"       # ellipse | square
 //! kernel_size_px = 15
 //!
@@ -56,7 +56,9 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LocalizerConfig {
-    /// `global`, `mask`, `expansion` (the paper's), `box` or `scene-context`.
+    /// `global`, `mask`, `expansion` (the paper's), `box` or
+    /// `scene-context` (the default: the paper's expansion region for grasp
+    /// sampling, the whole scene around it for collision checks).
     pub strategy: Strategy,
     /// Shape of the dilation kernel.
     pub kernel: KernelArg,
@@ -76,7 +78,7 @@ pub struct LocalizerConfig {
 impl Default for LocalizerConfig {
     fn default() -> Self {
         LocalizerConfig {
-            strategy: Strategy::Expansion,
+            strategy: Strategy::SceneContext,
             kernel: KernelArg::Ellipse,
             kernel_size_px: 15,
             box_margin_m: 0.02,

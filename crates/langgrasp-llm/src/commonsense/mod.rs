@@ -1197,7 +1197,11 @@ fn resolve(info: &TurnInfo, scene: &Scene, referent: &[&'static str]) -> Outcome
                         cmd.objects.extend(set);
                     } else {
                         let any_positive = members.iter().any(|o| need_score(o, &needs) > 0.0);
-                        let from = if needs.is_empty() || any_positive {
+                        // "a tool for cutting paper": the need decides
+                        // (scissors count as a tool here although the
+                        // catalogue files them under office)
+                        let tool = *g == Group::Category(catalog::Category::Tool);
+                        let from = if needs.is_empty() || (any_positive && !tool) {
                             &members
                         } else {
                             &pool
