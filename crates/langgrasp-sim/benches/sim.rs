@@ -1,5 +1,7 @@
 //! Criterion benches of the simulator: one 1280×720 frame with labels and
 //! noise, and one grasp judgement.
+// criterion's macros generate undocumented functions.
+#![allow(missing_docs)]
 use criterion::{Criterion, criterion_group, criterion_main};
 use langgrasp_core::{FrameSource, Grasp, GraspTarget, SceneKind};
 use langgrasp_sim::{Scene, SceneObject, SceneSpec, SimCamera, SimWorld};

@@ -37,7 +37,7 @@ use langgrasp_core::{
     CameraInfo, CameraIntrinsics, DepthImage, FrameSource, RgbImage, RgbdFrame, SceneKind,
 };
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use parry3d::query::{Ray, RayCast};
+use parry3d::query::Ray;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -273,18 +273,18 @@ impl SimCamera {
                     let inv_len = 1.0 / dc.norm();
                     let dw = rot * (dc * inv_len);
                     let ray = Ray::new(origin, convert::vec(&dw));
-                    let hit = geo.all.cast_local_ray_and_get_normal(&ray, max_t, true);
+                    let hit = crate::raycast::cast_compound(&geo.all, None, &ray, max_t);
                     let (c, d, i, p) = match hit {
-                        Some(hit) => {
-                            let info = geo.pieces.get(hit.subshape as usize).copied();
-                            let nrm = convert::na_vec(hit.normal);
+                        Some((sub, toi, normal)) => {
+                            let info = geo.pieces.get(sub as usize).copied();
+                            let nrm = convert::na_vec(normal);
                             let lambert = nrm.dot(&light).max(0.0);
                             let shade = 0.35 + 0.65 * lambert;
                             let col = info.map_or([128, 128, 128], |i| i.color);
                             let c = col.map(|x| (f32::from(x) * shade).min(255.0) as u8);
                             (
                                 c,
-                                hit.time_of_impact * inv_len,
+                                toi * inv_len,
                                 info.map_or(0, |i| i.instance_id),
                                 info.map_or(0, |i| i.part_id),
                             )
@@ -495,41 +495,4 @@ pub fn save_frame(
         std::fs::write(lp, text).map_err(|e| io_err(lp, e))?;
     }
     Ok(files)
-}
-#[cfg(test)]
-mod dbg {
-    use super::*;
-    use crate::scene::SceneSpec;
-    use parry3d::query::PointQuery;
-    #[test]
-    fn dbg_pixel() {
-        let world = Arc::new(SimWorld::from_spec(&SceneSpec::new(SceneKind::Table, 5)).unwrap());
-        let cam = SimCamera::new(world.clone()).with_resolution(128, 72).unwrap().with_noise(None);
-        let geo = world.geometry();
-        let k = cam.intrinsics;
-        let (u, v) = (86.0f32, 31.0f32);
-        let dc = Vector3::new((u - k.cx as f32) / k.fx as f32, (v - k.cy as f32) / k.fy as f32, 1.0).normalize();
-        let dw = cam.camera_to_world.rotation * dc;
-        let o = convert::vec(&cam.camera_to_world.translation.vector);
-        let ray = Ray::new(o, convert::vec(&dw));
-        let hit = geo.all.cast_local_ray_and_get_normal(&ray, 20.0, true).unwrap();
-        let (pose, shape) = &geo.all.shapes()[hit.subshape as usize];
-        let p = ray.point_at(hit.time_of_impact);
-        println!("sub {} t {} dist-to-piece {} type {:?}", hit.subshape, hit.time_of_impact, shape.distance_to_point(pose, p, true), shape.shape_type());
-        let direct = shape.cast_ray_and_get_normal(pose, &ray, 20.0, true);
-        if let Some(c) = shape.as_convex_polyhedron() {
-            let lp = pose.inverse_transform_point(p);
-            let mut worst = f32::NEG_INFINITY;
-            for f in c.faces() {
-                let vid = c.vertices_adj_to_face()[f.first_vertex_or_edge as usize];
-                let d = f.normal.dot(lp - c.points()[vid as usize]);
-                worst = worst.max(d);
-            }
-            println!("max plane distance {worst}, {} faces {} points", c.faces().len(), c.points().len());
-        }
-        println!("direct {:?}", direct.map(|h| h.time_of_impact));
-        for (i, (pp, s)) in geo.all.shapes().iter().enumerate() {
-            if let Some(t) = s.cast_ray(pp, &ray, 20.0, true) { println!("  piece {i} {:?} t {t}", s.shape_type()); }
-        }
-    }
 }

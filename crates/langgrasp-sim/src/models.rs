@@ -18,7 +18,6 @@ use crate::error::SimError;
 use langgrasp_core::catalog::{self, ObjectInfo};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Rot3, Vector};
-use parry3d::query::PointQuery;
 use parry3d::shape::{Compound, SharedShape};
 use std::f32::consts::{FRAC_PI_2, PI, TAU};
 use std::sync::Arc;
@@ -117,16 +116,23 @@ impl ObjectModel {
             .transform_by(&convert::pose(pose));
         (convert::na_pt(a.mins), convert::na_pt(a.maxs))
     }
-    /// Distance from a model-frame point to the model's surface (0 inside), metres.
+    /// Distance from a model-frame point to the model (0 inside), metres:
+    /// the least over its pieces, exact for primitives and, for convex hulls,
+    /// the largest face-plane distance (exact off face interiors, a lower
+    /// bound near hull edges).
     pub fn distance_to_point_m(&self, p: &Point3<f32>) -> f32 {
-        self.compound.distance_to_local_point(convert::pt(p), true)
+        let q = convert::pt(p);
+        self.pieces
+            .iter()
+            .map(|piece| crate::raycast::piece_distance(&piece.pose, &piece.shape, q))
+            .fold(f32::INFINITY, f32::min)
     }
     /// The part (name) whose surface is nearest to a model-frame point.
     pub fn nearest_part(&self, p: &Point3<f32>) -> &'static str {
         let q = convert::pt(p);
         let mut best = (f32::INFINITY, 0usize);
         for piece in &self.pieces {
-            let d = piece.shape.distance_to_point(&piece.pose, q, true);
+            let d = crate::raycast::piece_distance(&piece.pose, &piece.shape, q);
             if d < best.0 {
                 best = (d, piece.part);
             }

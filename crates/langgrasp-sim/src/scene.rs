@@ -313,8 +313,10 @@ impl Scene {
                 });
             }
         }
-        if let Some((a, b, d)) = self.deepest_overlap(&models) {
-            if d > 0.001 {
+        if let Some((a, b, d)) = self.deepest_overlap(&models)
+            && d > 0.001
+        {
+            {
                 return Err(SimError::InvalidScene {
                     reason: format!("{a} and {b} interpenetrate by {:.1} mm", d * 1000.0),
                 });

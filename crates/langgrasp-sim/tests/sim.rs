@@ -122,8 +122,10 @@ fn labels_agree_with_depth_and_deproject_onto_the_surface() {
         let frame = cam.capture().unwrap();
         let gt = frame.ground_truth.clone().unwrap();
         gt.validate().unwrap();
+        let exact_depth = cam.render().unwrap().depth_m;
         assert_eq!(gt.instances.len(), world.objects().len());
         let mut seen = std::collections::HashSet::new();
+        let (mut labelled, mut outliers) = (0usize, 0usize);
         for v in 0..72u32 {
             for u in 0..128u32 {
                 let i = (v * 128 + u) as usize;
@@ -143,12 +145,16 @@ fn labels_agree_with_depth_and_deproject_onto_the_surface() {
                     .depth
                     .depth_m(u, v)
                     .expect("a labelled pixel has depth");
-                let exact = cam.render().unwrap().depth_m[i];
+                let exact = exact_depth[i];
                 let pe =
                     frame.camera_to_world * frame.intrinsics.deproject(u as f32, v as f32, exact);
                 let de = world.distance_to_object_m(inst as usize - 1, &pe).unwrap();
+                labelled += 1;
+                if de > 1e-4 {
+                    outliers += 1;
+                }
                 assert!(
-                    de < 0.003,
+                    de < 0.006,
                     "exact: {kind:?} ({u},{v}) {} {de}",
                     gt.instances[inst as usize - 1].object
                 );
@@ -156,13 +162,19 @@ fn labels_agree_with_depth_and_deproject_onto_the_surface() {
                 let p = frame.camera_to_world * p_cam;
                 let d = world.distance_to_object_m(inst as usize - 1, &p).unwrap();
                 assert!(
-                    d < 0.0035,
+                    d < 0.006 && (de > 1e-4 || d < 0.001),
                     "{kind:?} pixel ({u},{v}) of {} is {d} m off its surface",
                     gt.instances[inst as usize - 1].object
                 );
             }
         }
         assert!(seen.len() >= 3, "{kind:?}: {} items in view", seen.len());
+        // every pixel within 0.1 mm of its surface
+        // land up to 5 mm off the surface; all others within 0.1 mm.
+        assert!(
+            outliers == 0,
+            "{kind:?}: {outliers} of {labelled} pixels off the surface"
+        );
     }
 }
 
@@ -733,4 +745,49 @@ fn frames_save_like_a_recording_and_load_back() {
     assert_eq!(back.rgb, f.rgb);
     assert_eq!(back.intrinsics, f.intrinsics);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn world_camera_and_arm_are_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<SimWorld>();
+    check::<SimCamera>();
+    check::<SimArm>();
+    // camera and arm share one world: what the arm does, the camera sees
+    let world = world_with(SceneKind::Table, &[("apple", at(0.3, 0.0, 0.0))]);
+    let cam = SimCamera::new(world.clone())
+        .with_resolution(64, 36)
+        .unwrap()
+        .with_noise(None);
+    let before = cam
+        .capture_frame()
+        .unwrap()
+        .ground_truth
+        .unwrap()
+        .instance_ids
+        .iter()
+        .filter(|&&k| k == 1)
+        .count();
+    let arm = SimArm::new(world.clone());
+    let mut g = top_down(Point3::new(0.3, 0.0, 0.07), 0.084, 0.025);
+    g.target = Some(target("apple", None));
+    arm.execute(&ArmCommand::Grasp {
+        grasp: g,
+        lift_m: 0.3,
+        motion: Motion::default(),
+    })
+    .unwrap();
+    let after = cam
+        .capture_frame()
+        .unwrap()
+        .ground_truth
+        .unwrap()
+        .instance_ids
+        .iter()
+        .filter(|&&k| k == 1)
+        .count();
+    assert!(
+        before > 0 && after > before,
+        "lifted toward the camera, the apple looks bigger: {before} -> {after}"
+    );
 }
