@@ -6,6 +6,8 @@
 //! points"). `with_normals`: the region's normals are given;
 //! `estimate_normals`: the detector estimates them (downsampling and
 //! normals included in the time).
+// criterion_group! generates an undocumented public function.
+#![allow(missing_docs)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use langgrasp_core::{GraspDetector, GraspIntent, GraspPurpose, Localization, PointCloud};
@@ -43,7 +45,7 @@ fn region() -> PointCloud {
         normals: Vec::new(),
         k: 1,
     };
-    let step = 0.00085f32;
+    let step = 0.00098f32;
     // box 6 x 4 x 10 cm at (-0.08, 0, 0.05)
     let c = Point3::new(-0.08, 0.0, 0.05);
     let h = [0.03f32, 0.02, 0.05];
@@ -120,6 +122,14 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("with_normals", |b| {
         b.iter(|| pool.install(|| black_box(det.detect(&loc_n, &intent).unwrap())))
+    });
+    let fast = AntipodalGraspDetector::new(AntipodalConfig {
+        samples: 80,
+        ..AntipodalConfig::default()
+    })
+    .unwrap();
+    g.bench_function("with_normals_80_samples", |b| {
+        b.iter(|| pool.install(|| black_box(fast.detect(&loc_n, &intent).unwrap())))
     });
     g.finish();
 }

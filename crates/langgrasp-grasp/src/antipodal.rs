@@ -209,14 +209,20 @@ impl AntipodalConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(GraspError::config(name, format!("{v} must be finite and positive")))
+                Err(GraspError::config(
+                    name,
+                    format!("{v} must be finite and positive"),
+                ))
             }
         };
         let nonneg = |name: &'static str, v: f32| {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(GraspError::config(name, format!("{v} must be finite and non-negative")))
+                Err(GraspError::config(
+                    name,
+                    format!("{v} must be finite and non-negative"),
+                ))
             }
         };
         pos("voxel_m", self.voxel_m)?;
@@ -248,7 +254,10 @@ impl AntipodalConfig {
             ("max_camera_angle_deg", self.max_camera_angle_deg),
         ] {
             if !(v.is_finite() && (-90.0..=180.0).contains(&v)) {
-                return Err(GraspError::config(name, format!("{v} is not an angle in [-90, 180]")));
+                return Err(GraspError::config(
+                    name,
+                    format!("{v} is not an angle in [-90, 180]"),
+                ));
             }
         }
         for (name, v) in [
@@ -284,7 +293,10 @@ impl AntipodalConfig {
             ));
         }
         if self.tilts_deg.is_empty()
-            || self.tilts_deg.iter().any(|t| !(t.is_finite() && t.abs() < 90.0))
+            || self
+                .tilts_deg
+                .iter()
+                .any(|t| !(t.is_finite() && t.abs() < 90.0))
         {
             return Err(GraspError::config(
                 "tilts_deg",
@@ -377,7 +389,8 @@ impl GraspDetector for AntipodalGraspDetector {
         localization: &Localization,
         intent: &GraspIntent,
     ) -> langgrasp_core::Result<Vec<Grasp>> {
-        self.detect_grasps(localization, intent).map_err(Error::from)
+        self.detect_grasps(localization, intent)
+            .map_err(Error::from)
     }
 }
 
@@ -445,7 +458,10 @@ impl Prepared {
         }
         let normals = work.normals.take().unwrap_or_default();
         if normals.len() != work.points.len() {
-            return Err(GraspError::input("region", "normal channel length mismatch"));
+            return Err(GraspError::input(
+                "region",
+                "normal channel length mismatch",
+            ));
         }
         let mut obstacles = work.points.clone();
         if let Some(ctx) = &loc.context {
@@ -528,7 +544,11 @@ impl Prepared {
         let mut t1 = n.cross(&axis);
         if t1.norm() < 0.3 {
             // axis (nearly) along the normal: any tangent will do
-            t1 = n.cross(&if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() });
+            t1 = n.cross(&if n.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            });
         }
         let t1 = t1.normalize();
         let t2 = n.cross(&t1);

@@ -158,9 +158,15 @@ mod tests {
     #[test]
     fn boxes_cover_fingers_palm_and_path_but_not_the_gap() {
         let g = Gripper::default();
-        let grasp =
-            Grasp::from_axes(Point3::new(0.0, 0.0, 0.5), Vector3::z(), Vector3::x(), 0.04, 0.02, 0.02)
-                .unwrap();
+        let grasp = Grasp::from_axes(
+            Point3::new(0.0, 0.0, 0.5),
+            Vector3::z(),
+            Vector3::x(),
+            0.04,
+            0.02,
+            0.02,
+        )
+        .unwrap();
         let probe = |p: Point3<f32>| collides_linear(&grasp, &g, 0.07, 0.0, &[p]);
         // between the fingers: free
         assert!(!probe(Point3::new(0.0, 0.0, 0.5)));
@@ -179,17 +185,24 @@ mod tests {
         let pts: Vec<_> = (0..400)
             .map(|i| {
                 let f = i as f32;
-                Point3::new((f * 0.37).sin() * 0.05, (f * 0.11).cos() * 0.02, 0.4 + f * 0.0005)
+                Point3::new(
+                    (f * 0.37).sin() * 0.05,
+                    (f * 0.11).cos() * 0.02,
+                    0.4 + f * 0.0005,
+                )
             })
             .collect();
         let chk = CollisionChecker::new(pts.clone(), g, 0.07, 0.001);
-        for i in 0..400 {
-            let p = [pts[i]];
+        for q in &pts {
+            let p = [*q];
             assert_eq!(
                 CollisionChecker::new(p.to_vec(), g, 0.07, 0.001).collides(&grasp),
                 collides_linear(&grasp, &g, 0.07, 0.001, &p)
             );
         }
-        assert_eq!(chk.collides(&grasp), collides_linear(&grasp, &g, 0.07, 0.001, &pts));
+        assert_eq!(
+            chk.collides(&grasp),
+            collides_linear(&grasp, &g, 0.07, 0.001, &pts)
+        );
     }
 }

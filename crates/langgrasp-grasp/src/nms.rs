@@ -32,7 +32,10 @@ pub fn nms(grasps: &[Grasp], distance_m: f32, angle_rad: f32, max: usize) -> Vec
         if kept.len() >= max {
             break;
         }
-        if !kept.iter().any(|k| is_duplicate(k, g, distance_m, angle_rad)) {
+        if !kept
+            .iter()
+            .any(|k| is_duplicate(k, g, distance_m, angle_rad))
+        {
             kept.push(g.clone());
         }
     }
@@ -46,12 +49,33 @@ mod tests {
 
     #[test]
     fn flipped_grasp_is_the_same_grasp() {
-        let a = Grasp::from_axes(Point3::origin(), Vector3::z(), Vector3::x(), 0.04, 0.02, 0.02)
-            .unwrap();
-        let b = Grasp::from_axes(Point3::origin(), Vector3::z(), -Vector3::x(), 0.04, 0.02, 0.02)
-            .unwrap();
-        let c = Grasp::from_axes(Point3::origin(), Vector3::z(), Vector3::y(), 0.04, 0.02, 0.02)
-            .unwrap();
+        let a = Grasp::from_axes(
+            Point3::origin(),
+            Vector3::z(),
+            Vector3::x(),
+            0.04,
+            0.02,
+            0.02,
+        )
+        .unwrap();
+        let b = Grasp::from_axes(
+            Point3::origin(),
+            Vector3::z(),
+            -Vector3::x(),
+            0.04,
+            0.02,
+            0.02,
+        )
+        .unwrap();
+        let c = Grasp::from_axes(
+            Point3::origin(),
+            Vector3::z(),
+            Vector3::y(),
+            0.04,
+            0.02,
+            0.02,
+        )
+        .unwrap();
         assert!(grasp_angle(&a, &b) < 1e-3);
         assert!((grasp_angle(&a, &c) - std::f32::consts::FRAC_PI_2).abs() < 1e-3);
         let kept = nms(&[a.clone(), b, c.clone()], 0.01, 0.3, 10);

@@ -345,12 +345,14 @@ pub fn save_graspnet_npy(
     object_id: f32,
 ) -> Result<(), GraspError> {
     let path = path.as_ref();
-    std::fs::write(path, encode_graspnet_npy(&grasps_to_rows(grasps, object_id))).map_err(
-        |source| GraspError::Io {
-            path: path.display().to_string(),
-            source,
-        },
+    std::fs::write(
+        path,
+        encode_graspnet_npy(&grasps_to_rows(grasps, object_id)),
     )
+    .map_err(|source| GraspError::Io {
+        path: path.display().to_string(),
+        source,
+    })
 }
 
 /// Loads a graspnetAPI `.npy` grasp array (as written by
@@ -403,10 +405,9 @@ mod tests {
     #[test]
     fn round_trip_keeps_the_grasps() {
         let gs: Vec<Grasp> = (0..5).map(grasp).collect();
-        let back = rows_to_grasps(&decode_graspnet_npy(&encode_graspnet_npy(&grasps_to_rows(
-            &gs, 7.0,
-        )))
-        .unwrap())
+        let back = rows_to_grasps(
+            &decode_graspnet_npy(&encode_graspnet_npy(&grasps_to_rows(&gs, 7.0))).unwrap(),
+        )
         .unwrap();
         assert_eq!(back.len(), 5);
         for (g, (b, id)) in gs.iter().zip(&back) {
@@ -416,7 +417,11 @@ mod tests {
             assert_eq!((b.width_m, b.score), (g.width_m, g.score));
         }
         // empty arrays are valid too
-        assert!(decode_graspnet_npy(&encode_graspnet_npy(&[])).unwrap().is_empty());
+        assert!(
+            decode_graspnet_npy(&encode_graspnet_npy(&[]))
+                .unwrap()
+                .is_empty()
+        );
     }
 
     /// Builds a `.npy` buffer with an arbitrary header and payload.
@@ -459,7 +464,10 @@ mod tests {
         // one grasp saved as a 1-D array
         let one: Vec<u8> = rows[0].iter().flat_map(|v| v.to_le_bytes()).collect();
         let d = "{'descr': '<f4', 'fortran_order': False, 'shape': (17,), }";
-        assert_eq!(decode_graspnet_npy(&raw(1, d, &one)).unwrap(), vec![rows[0]]);
+        assert_eq!(
+            decode_graspnet_npy(&raw(1, d, &one)).unwrap(),
+            vec![rows[0]]
+        );
     }
 
     #[test]
@@ -494,7 +502,10 @@ mod tests {
         ];
         for d in cases {
             assert!(
-                matches!(decode_graspnet_npy(&raw(1, d, &[])), Err(GraspError::Npy { .. })),
+                matches!(
+                    decode_graspnet_npy(&raw(1, d, &[])),
+                    Err(GraspError::Npy { .. })
+                ),
                 "{d}"
             );
         }

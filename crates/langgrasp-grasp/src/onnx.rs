@@ -127,14 +127,20 @@ impl OnnxConfig {
             ("nms_angle_deg", self.nms_angle_deg),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(GraspError::config(name, format!("{v} must be finite and non-negative")));
+                return Err(GraspError::config(
+                    name,
+                    format!("{v} must be finite and non-negative"),
+                ));
             }
         }
         if !self.min_score.is_finite() {
             return Err(GraspError::config("min_score", "must be finite"));
         }
         if !(0.0..=1.0).contains(&self.min_target_fraction) {
-            return Err(GraspError::config("min_target_fraction", "must be in [0, 1]"));
+            return Err(GraspError::config(
+                "min_target_fraction",
+                "must be in [0, 1]",
+            ));
         }
         if self.max_grasps == 0 {
             return Err(GraspError::config("max_grasps", "must be at least 1"));
@@ -142,7 +148,10 @@ impl OnnxConfig {
         if let Some(n) = self.num_points
             && !(1..=10_000_000).contains(&n)
         {
-            return Err(GraspError::config("num_points", format!("{n} is not in 1..=1e7")));
+            return Err(GraspError::config(
+                "num_points",
+                format!("{n} is not in 1..=1e7"),
+            ));
         }
         self.task.validate()
     }
@@ -254,20 +263,24 @@ impl OnnxGraspDetector {
     }
 
     fn interface(session: &Session, cfg: &OnnxConfig) -> Result<Io, GraspError> {
-        let pick = |outlets: &[ort::value::Outlet], name: &Option<String>, what: &str| {
-            let names: Vec<&str> = outlets.iter().map(|o| o.name()).collect();
-            match name {
-                Some(n) => outlets.iter().position(|o| o.name() == n).ok_or_else(|| {
-                    GraspError::Model {
-                        reason: format!("no {what} named '{n}' (the model has {names:?})"),
-                    }
-                }),
-                None if outlets.len() == 1 => Ok(0),
-                None => Err(GraspError::Model {
-                    reason: format!("the model has {} {what}s {names:?}: name one", outlets.len()),
-                }),
-            }
-        };
+        let pick =
+            |outlets: &[ort::value::Outlet], name: &Option<String>, what: &str| {
+                let names: Vec<&str> = outlets.iter().map(|o| o.name()).collect();
+                match name {
+                    Some(n) => outlets.iter().position(|o| o.name() == n).ok_or_else(|| {
+                        GraspError::Model {
+                            reason: format!("no {what} named '{n}' (the model has {names:?})"),
+                        }
+                    }),
+                    None if outlets.len() == 1 => Ok(0),
+                    None => Err(GraspError::Model {
+                        reason: format!(
+                            "the model has {} {what}s {names:?}: name one",
+                            outlets.len()
+                        ),
+                    }),
+                }
+            };
         let ii = pick(session.inputs(), &cfg.input_name, "input")?;
         let oi = pick(session.outputs(), &cfg.output_name, "output")?;
         let inp = &session.inputs()[ii];
@@ -371,14 +384,18 @@ impl OnnxGraspDetector {
         let outputs = session
             .run(ort::inputs![self.io.input.as_str() => tensor])
             .map_err(model_err)?;
-        let value = outputs.get(&self.io.output).ok_or_else(|| GraspError::Model {
-            reason: format!("output '{}' missing from the results", self.io.output),
-        })?;
-        let (shape, data) = value.try_extract_tensor::<f32>().map_err(|e| GraspError::Shape {
-            tensor: self.io.output.clone(),
-            got: Vec::new(),
-            expected: format!("a float32 tensor ({e})"),
-        })?;
+        let value = outputs
+            .get(&self.io.output)
+            .ok_or_else(|| GraspError::Model {
+                reason: format!("output '{}' missing from the results", self.io.output),
+            })?;
+        let (shape, data) = value
+            .try_extract_tensor::<f32>()
+            .map_err(|e| GraspError::Shape {
+                tensor: self.io.output.clone(),
+                got: Vec::new(),
+                expected: format!("a float32 tensor ({e})"),
+            })?;
         let dims: Vec<i64> = shape.to_vec();
         let rows = match dims.as_slice() {
             [m, c] | [1, m, c] if *c == GRASPNET_ROW_LEN as i64 && *m >= 0 => *m as usize,
@@ -451,7 +468,7 @@ impl OnnxGraspDetector {
         let restrict = loc.target.is_some();
         let mut cands: Vec<Candidate> = Vec::new();
         for row in &rows {
-            if !(row[0] >= cfg.min_score) {
+            if row[0].is_nan() || row[0] < cfg.min_score {
                 continue;
             }
             let Ok((mut g, _)) = Grasp::from_graspnet(row) else {
@@ -495,7 +512,11 @@ impl OnnxGraspDetector {
         mask: &[bool],
         tree: &crate::collision::Tree,
     ) -> bool {
-        let region = self.config.gripper.boxes(g.width_m, g.depth_m).closing_region;
+        let region = self
+            .config
+            .gripper
+            .boxes(g.width_m, g.depth_m)
+            .closing_region;
         let c = g.pose * region.center;
         let r = region.half_extents.norm();
         let inv = g.pose.inverse();
@@ -507,8 +528,7 @@ impl OnnxGraspDetector {
                 tcnt += usize::from(mask[i]);
             }
         }
-        cnt >= self.config.min_points
-            && tcnt as f32 >= self.config.min_target_fraction * cnt as f32
+        cnt >= self.config.min_points && tcnt as f32 >= self.config.min_target_fraction * cnt as f32
     }
 }
 
@@ -521,6 +541,7 @@ impl GraspDetector for OnnxGraspDetector {
         localization: &Localization,
         intent: &GraspIntent,
     ) -> langgrasp_core::Result<Vec<Grasp>> {
-        self.detect_grasps(localization, intent).map_err(Error::from)
+        self.detect_grasps(localization, intent)
+            .map_err(Error::from)
     }
 }

@@ -125,7 +125,10 @@ pub(crate) fn checked_intent(intent: &GraspIntent) -> Result<GraspIntent, GraspE
         .filter(|u: &Vector3<f32>| u.iter().all(|c| c.is_finite()))
         .ok_or_else(|| GraspError::input("intent.up", "must be a finite non-zero vector"))?;
     if !intent.camera_position.coords.iter().all(|c| c.is_finite()) {
-        return Err(GraspError::input("intent.camera_position", "must be finite"));
+        return Err(GraspError::input(
+            "intent.camera_position",
+            "must be finite",
+        ));
     }
     if let Some(u) = intent.user_position
         && !u.coords.iter().all(|c| c.is_finite())

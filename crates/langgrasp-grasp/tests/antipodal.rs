@@ -30,7 +30,12 @@ fn box_is_grasped_across_its_width_only() {
     let ew = Vector3::new(a.cos(), a.sin(), 0.0);
     let el = Vector3::new(-a.sin(), a.cos(), 0.0);
     let eh = Vector3::z();
-    let bx = box_surface(Point3::new(0.0, 0.0, 0.05), [ew, el, eh], [0.02, 0.06, 0.05], 0.002);
+    let bx = box_surface(
+        Point3::new(0.0, 0.0, 0.05),
+        [ew, el, eh],
+        [0.02, 0.06, 0.05],
+        0.002,
+    );
     let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
     let ctx = merge(&[&bx, &table]);
     let loc = Localization {
@@ -57,7 +62,10 @@ fn box_is_grasped_across_its_width_only() {
     for (i, g) in grasps.iter().enumerate() {
         let x = g.closing_axis();
         // never along the 10 cm height (a finger would be under the box)
-        assert!(x.dot(&eh).abs() < 30f32.to_radians().cos(), "grasp {i}: x = {x}");
+        assert!(
+            x.dot(&eh).abs() < 30f32.to_radians().cos(),
+            "grasp {i}: x = {x}"
+        );
         // along the 12 cm length only as a corner pinch, never mid-box
         let c_el = (g.center() - Point3::new(0.0, 0.0, 0.05)).dot(&el);
         assert!(
@@ -97,7 +105,10 @@ fn cylinder_is_grasped_through_its_axis() {
     assert_collision_free(&grasps, &ctx);
     for (i, g) in grasps.iter().take(5).enumerate() {
         let x = g.closing_axis();
-        assert!(x.dot(&dir).abs() < 20f32.to_radians().sin(), "grasp {i}: closing {x} not ⊥ axis");
+        assert!(
+            x.dot(&dir).abs() < 20f32.to_radians().sin(),
+            "grasp {i}: closing {x} not ⊥ axis"
+        );
         // the approach line passes through the axis
         let z = g.approach();
         let o = g.center();
@@ -107,7 +118,10 @@ fn cylinder_is_grasped_through_its_axis() {
         } else {
             ((o - c).dot(&w) / w.norm()).abs()
         };
-        assert!(dist < 0.006, "grasp {i}: approach line {dist} m from the axis");
+        assert!(
+            dist < 0.006,
+            "grasp {i}: approach line {dist} m from the axis"
+        );
         // the opening fits a 3 cm handle
         assert!(g.width_m > 0.03 && g.width_m < 0.06, "width {}", g.width_m);
     }
@@ -141,13 +155,18 @@ fn nothing_returned_collides_with_the_context() {
     let bare = detector()
         .detect(&Localization::from_region(apple.clone()), &intent("apple"))
         .unwrap();
-    assert!(bare.iter().any(|g| hits(g, &Gripper::default(), &ctx.points).is_some()));
+    assert!(
+        bare.iter()
+            .any(|g| hits(g, &Gripper::default(), &ctx.points).is_some())
+    );
 }
 
 #[test]
 fn empty_or_sparse_region_gives_no_grasp() {
     let d = detector();
-    let empty = d.detect(&Localization::default(), &intent("apple")).unwrap();
+    let empty = d
+        .detect(&Localization::default(), &intent("apple"))
+        .unwrap();
     assert!(empty.is_empty());
     let sparse = PointCloud::from_points(vec![
         Point3::new(0.0, 0.0, 0.0),
@@ -155,12 +174,26 @@ fn empty_or_sparse_region_gives_no_grasp() {
         Point3::new(0.0, 0.01, 0.0),
         Point3::new(0.0, 0.0, 0.01),
     ]);
-    assert!(d.detect(&Localization::from_region(sparse), &intent("apple")).unwrap().is_empty());
+    assert!(
+        d.detect(&Localization::from_region(sparse), &intent("apple"))
+            .unwrap()
+            .is_empty()
+    );
     // many points in one voxel are still too sparse
     let clump = PointCloud::from_points(vec![Point3::new(0.1, 0.1, 0.1); 500]);
-    assert!(d.detect(&Localization::from_region(clump), &intent("apple")).unwrap().is_empty());
+    assert!(
+        d.detect(&Localization::from_region(clump), &intent("apple"))
+            .unwrap()
+            .is_empty()
+    );
     // a target that names no point
-    let cyl = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.1, 0.003);
+    let cyl = cylinder_surface(
+        Point3::new(0.0, 0.0, 0.015),
+        Vector3::x(),
+        0.015,
+        0.1,
+        0.003,
+    );
     let loc = Localization {
         region: cyl,
         context: None,
@@ -174,7 +207,13 @@ fn empty_or_sparse_region_gives_no_grasp() {
 /// from the far side, the item is presented to them).
 #[test]
 fn handover_selection_flips_with_the_users_side() {
-    let handle = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.16, 0.002);
+    let handle = cylinder_surface(
+        Point3::new(0.0, 0.0, 0.015),
+        Vector3::x(),
+        0.015,
+        0.16,
+        0.002,
+    );
     let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
     let ctx = merge(&[&handle, &table]);
     let loc = Localization {
@@ -192,7 +231,10 @@ fn handover_selection_flips_with_the_users_side() {
         assert!(!grasps.is_empty());
         assert_collision_free(&grasps, &ctx);
         let top = grasps[0].approach();
-        assert!(top.x * user_x.signum() > 0.3, "user at x = {user_x}: approach {top}");
+        assert!(
+            top.x * user_x.signum() > 0.3,
+            "user at x = {user_x}: approach {top}"
+        );
         sides.push(top.x);
     }
     assert!(sides[0] > 0.0 && sides[1] < 0.0);
@@ -209,7 +251,13 @@ fn handover_selection_flips_with_the_users_side() {
 /// take the head.
 #[test]
 fn part_restricted_grasps_close_only_on_target_points() {
-    let handle = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.16, 0.002);
+    let handle = cylinder_surface(
+        Point3::new(0.0, 0.0, 0.015),
+        Vector3::x(),
+        0.015,
+        0.16,
+        0.002,
+    );
     let head = box_surface(
         Point3::new(0.095, 0.0, 0.015),
         [Vector3::x(), Vector3::y(), Vector3::z()],
@@ -254,12 +302,21 @@ fn part_restricted_grasps_close_only_on_target_points() {
 
 #[test]
 fn deterministic_for_a_seed() {
-    let cyl = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.1, 0.002);
+    let cyl = cylinder_surface(
+        Point3::new(0.0, 0.0, 0.015),
+        Vector3::x(),
+        0.015,
+        0.1,
+        0.002,
+    );
     let loc = Localization::from_region(cyl);
     let d = detector();
     let a = d.detect(&loc, &intent("pen")).unwrap();
     assert_eq!(a, d.detect(&loc, &intent("pen")).unwrap());
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     assert_eq!(a, pool.install(|| d.detect(&loc, &intent("pen")).unwrap()));
     let b = d.with_seed(7).detect(&loc, &intent("pen")).unwrap();
     assert!(!b.is_empty());
@@ -269,7 +326,13 @@ fn deterministic_for_a_seed() {
 #[test]
 fn bad_inputs_are_typed_errors() {
     let d = detector();
-    let cyl = cylinder_surface(Point3::new(0.0, 0.0, 0.015), Vector3::x(), 0.015, 0.1, 0.003);
+    let cyl = cylinder_surface(
+        Point3::new(0.0, 0.0, 0.015),
+        Vector3::x(),
+        0.015,
+        0.1,
+        0.003,
+    );
     let loc = Localization {
         region: cyl.clone(),
         context: None,
@@ -279,21 +342,48 @@ fn bad_inputs_are_typed_errors() {
     assert!(matches!(e, Error::InvalidInput { .. }), "{e}");
     let mut nan = cyl.clone();
     nan.points[3].x = f32::NAN;
-    assert!(d.detect(&Localization::from_region(nan), &intent("pen")).is_err());
+    assert!(
+        d.detect(&Localization::from_region(nan), &intent("pen"))
+            .is_err()
+    );
     let mut it = intent("pen");
     it.up = Vector3::zeros();
-    assert!(d.detect(&Localization::from_region(cyl.clone()), &it).is_err());
+    assert!(
+        d.detect(&Localization::from_region(cyl.clone()), &it)
+            .is_err()
+    );
     let mut bad_normals = cyl;
     bad_normals.normals = Some(vec![Vector3::z(); 3]);
-    assert!(d.detect(&Localization::from_region(bad_normals), &intent("pen")).is_err());
+    assert!(
+        d.detect(&Localization::from_region(bad_normals), &intent("pen"))
+            .is_err()
+    );
     for cfg in [
-        AntipodalConfig { voxel_m: 0.0, ..Default::default() },
-        AntipodalConfig { samples: 0, ..Default::default() },
-        AntipodalConfig { tilts_deg: vec![95.0], ..Default::default() },
-        AntipodalConfig { friction_coef: f32::NAN, ..Default::default() },
-        AntipodalConfig { width_margin_m: 0.001, ..Default::default() },
         AntipodalConfig {
-            gripper: Gripper { max_opening_m: -1.0, ..Gripper::default() },
+            voxel_m: 0.0,
+            ..Default::default()
+        },
+        AntipodalConfig {
+            samples: 0,
+            ..Default::default()
+        },
+        AntipodalConfig {
+            tilts_deg: vec![95.0],
+            ..Default::default()
+        },
+        AntipodalConfig {
+            friction_coef: f32::NAN,
+            ..Default::default()
+        },
+        AntipodalConfig {
+            width_margin_m: 0.001,
+            ..Default::default()
+        },
+        AntipodalConfig {
+            gripper: Gripper {
+                max_opening_m: -1.0,
+                ..Gripper::default()
+            },
             ..Default::default()
         },
     ] {
@@ -317,9 +407,13 @@ fn given_normals_are_used() {
         .collect();
     cyl.normals = Some(outward.clone());
     let d = detector();
-    let good = d.detect(&Localization::from_region(cyl.clone()), &intent("pen")).unwrap();
+    let good = d
+        .detect(&Localization::from_region(cyl.clone()), &intent("pen"))
+        .unwrap();
     cyl.normals = Some(outward.iter().map(|n| -n).collect());
-    let bad = d.detect(&Localization::from_region(cyl), &intent("pen")).unwrap();
+    let bad = d
+        .detect(&Localization::from_region(cyl), &intent("pen"))
+        .unwrap();
     assert!(!good.is_empty());
     assert!(bad.first().is_none_or(|b| b.score < good[0].score - 0.1));
 }

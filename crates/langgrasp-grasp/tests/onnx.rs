@@ -102,7 +102,11 @@ fn detects_with_the_real_runtime() {
         for i in 0..60 {
             for k in 0..9 {
                 let t = -std::f32::consts::FRAC_PI_2 + std::f32::consts::PI * k as f32 / 8.0;
-                pts.push(Point3::new(0.006 * t.sin(), -0.06 + 0.002 * i as f32, 0.5 - 0.006 * t.cos()));
+                pts.push(Point3::new(
+                    0.006 * t.sin(),
+                    -0.06 + 0.002 * i as f32,
+                    0.5 - 0.006 * t.cos(),
+                ));
             }
         }
         langgrasp_core::PointCloud::from_points(pts)
@@ -128,7 +132,10 @@ fn detects_with_the_real_runtime() {
         assert!(hits(g, &gripper, &ctx.points).is_none());
         assert!(g.approach().dot(&Vector3::z()) > 0.999);
         assert!(g.closing_axis().dot(&Vector3::x()) > 0.999);
-        assert!(g.center().y < -0.009, "grasps beside the block are filtered out");
+        assert!(
+            g.center().y < -0.009,
+            "grasps beside the block are filtered out"
+        );
         assert_eq!(g.target.as_ref().unwrap().object, "pen");
     }
     // NMS: 2 cm / 30°, same orientation everywhere → centres ≥ 2 cm apart

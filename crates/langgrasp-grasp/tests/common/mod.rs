@@ -54,9 +54,21 @@ pub fn box_surface(c: Point3<f32>, axes: [Vector3<f32>; 3], h: [f32; 3], step: f
 
 /// Visible lateral surface of a cylinder (axis `dir` through `c`, radius
 /// `r`, length `len`).
-pub fn cylinder_surface(c: Point3<f32>, dir: Vector3<f32>, r: f32, len: f32, step: f32) -> PointCloud {
+pub fn cylinder_surface(
+    c: Point3<f32>,
+    dir: Vector3<f32>,
+    r: f32,
+    len: f32,
+    step: f32,
+) -> PointCloud {
     let d = dir.normalize();
-    let e1 = d.cross(&if d.z.abs() < 0.9 { Vector3::z() } else { Vector3::x() }).normalize();
+    let e1 = d
+        .cross(&if d.z.abs() < 0.9 {
+            Vector3::z()
+        } else {
+            Vector3::x()
+        })
+        .normalize();
     let e2 = d.cross(&e1);
     let na = (2.0 * std::f32::consts::PI * r / step).round() as i32;
     let nl = (len / step).round() as i32;
@@ -96,7 +108,9 @@ pub fn sphere_surface(c: Point3<f32>, r: f32, step: f32) -> PointCloud {
     let nt = (std::f32::consts::PI * r / step).round() as i32;
     for i in 0..=nt {
         let th = std::f32::consts::PI * i as f32 / nt as f32;
-        let ring = (2.0 * std::f32::consts::PI * r * th.sin() / step).round().max(1.0) as i32;
+        let ring = (2.0 * std::f32::consts::PI * r * th.sin() / step)
+            .round()
+            .max(1.0) as i32;
         for k in 0..ring {
             let ph = 2.0 * std::f32::consts::PI * k as f32 / ring as f32;
             let n = Vector3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
