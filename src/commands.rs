@@ -1,20 +1,25 @@
 //! The implementations of the `langgrasp` subcommands.
 
-use crate::{CalibrateArgs, DemoArgs, EvalE2eArgs, EvalIntentArgs, EvalLocalizationArgs, FinetuneArgs, RunArgs, SceneArgs};
+use crate::{
+    CalibrateArgs, DemoArgs, EvalE2eArgs, EvalIntentArgs, EvalLocalizationArgs, FinetuneArgs,
+    RunArgs, SceneArgs,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 use langgrasp::config::{Config, Strategy};
 use langgrasp::core::pipeline::{ExecutionReport, StepOutcome};
 use langgrasp::core::reference::RecordingArm;
 use langgrasp::core::{
-    CameraInfo, Dialogue, Grasp, IntentParser, LangGrasp, Mask, PartSegmenter, PipelineEvent, Plan, RgbdFrame,
-    SceneContext, catalog,
+    CameraInfo, Dialogue, Grasp, IntentParser, LangGrasp, Mask, PartSegmenter, PipelineEvent, Plan,
+    RgbdFrame, SceneContext, catalog,
 };
 use langgrasp::llm::chat::{ChatConfig, ChatIntentParser};
 use langgrasp::llm::commonsense::CommonsenseParser;
 use langgrasp::llm::harness;
 use langgrasp::pcl::{KernelShape, StructuringElement, dilate};
 use langgrasp::session::SimSession;
-use langgrasp::sim::{MeshFormat, MeshFrame, SceneSpec, SimCamera, SimWorld, WorldEvent, save_frame};
+use langgrasp::sim::{
+    MeshFormat, MeshFrame, SceneSpec, SimCamera, SimWorld, WorldEvent, save_frame,
+};
 use serde_json::json;
 use std::io::{BufRead, IsTerminal, Write};
 use std::path::Path;
@@ -25,7 +30,9 @@ type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
 
 fn progress_bar(total: usize, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(total as u64);
-    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})") {
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})")
+    {
         pb.set_style(style.progress_chars("=> "));
     }
     pb.set_message(what.to_string());
@@ -34,8 +41,16 @@ fn progress_bar(total: usize, what: &str) -> ProgressBar {
 
 fn print_event(e: &PipelineEvent) {
     match e {
-        PipelineEvent::StepStarted { step, action, target } => {
-            let part = target.part.as_ref().map(|p| format!(" ({p})")).unwrap_or_default();
+        PipelineEvent::StepStarted {
+            step,
+            action,
+            target,
+        } => {
+            let part = target
+                .part
+                .as_ref()
+                .map(|p| format!(" ({p})"))
+                .unwrap_or_default();
             eprintln!("  [step {step}] {action} {}{part}", target.object);
         }
         PipelineEvent::Segmented {
@@ -44,14 +59,22 @@ fn print_event(e: &PipelineEvent) {
             ..
         } => eprintln!(
             "    segmented: {instances} instance(s){}",
-            if *part_fallback { ", part not found: using the whole object" } else { "" }
+            if *part_fallback {
+                ", part not found: using the whole object"
+            } else {
+                ""
+            }
         ),
         PipelineEvent::Localized {
             region_points,
             context_points,
             ..
-        } => eprintln!("    localized: {region_points} region points, {context_points} context points"),
-        PipelineEvent::GraspsDetected { count, .. } => eprintln!("    grasps: {count} collision-free"),
+        } => eprintln!(
+            "    localized: {region_points} region points, {context_points} context points"
+        ),
+        PipelineEvent::GraspsDetected { count, .. } => {
+            eprintln!("    grasps: {count} collision-free")
+        }
         PipelineEvent::ArmCommand { command, .. } => eprintln!("    arm: {command}"),
         _ => {}
     }
@@ -108,7 +131,13 @@ fn report_json(report: &ExecutionReport) -> serde_json::Value {
                     v["status"] = json!("done");
                     if let Some(g) = &r.grasp {
                         v["grasp"] = grasp_json(g);
-                        v["alternatives"] = json!(r.alternatives.iter().skip(1).map(grasp_json).collect::<Vec<_>>());
+                        v["alternatives"] = json!(
+                            r.alternatives
+                                .iter()
+                                .skip(1)
+                                .map(grasp_json)
+                                .collect::<Vec<_>>()
+                        );
                     }
                     if let Some(d) = &r.detection {
                         v["region_points"] = json!(d.localization.region.len());
@@ -129,24 +158,49 @@ fn report_json(report: &ExecutionReport) -> serde_json::Value {
 
 fn print_report(report: &ExecutionReport) {
     for s in &report.steps {
-        let part = s.step.target.part.as_ref().map(|p| format!(" by the {p}")).unwrap_or_default();
+        let part = s
+            .step
+            .target
+            .part
+            .as_ref()
+            .map(|p| format!(" by the {p}"))
+            .unwrap_or_default();
         match &s.outcome {
             StepOutcome::Done(r) => {
                 let g = r
                     .grasp
                     .as_ref()
-                    .map(|g| format!(": grasp score {:.2}, opening {:.1} mm", g.score, g.width_m * 1000.0))
+                    .map(|g| {
+                        format!(
+                            ": grasp score {:.2}, opening {:.1} mm",
+                            g.score,
+                            g.width_m * 1000.0
+                        )
+                    })
                     .unwrap_or_default();
-                println!("step {} {} {}{part}: done{g}", s.step.step, s.step.action, s.step.target.object);
+                println!(
+                    "step {} {} {}{part}: done{g}",
+                    s.step.step, s.step.action, s.step.target.object
+                );
             }
-            StepOutcome::Failed(f) => println!("step {} {} {}: FAILED ({f})", s.step.step, s.step.action, s.step.target.object),
-            _ => println!("step {} {} {}: skipped", s.step.step, s.step.action, s.step.target.object),
+            StepOutcome::Failed(f) => println!(
+                "step {} {} {}: FAILED ({f})",
+                s.step.step, s.step.action, s.step.target.object
+            ),
+            _ => println!(
+                "step {} {} {}: skipped",
+                s.step.step, s.step.action, s.step.target.object
+            ),
         }
     }
 }
 
 /// Writes `stepN_action_object.png` (overlay) and `.ply` per step that looked at the scene.
-fn write_pictures(config: &Config, report: &ExecutionReport, out: &Path) -> Result<Vec<String>, Box<dyn std::error::Error>> {
+fn write_pictures(
+    config: &Config,
+    report: &ExecutionReport,
+    out: &Path,
+) -> Result<Vec<String>, Box<dyn std::error::Error>> {
     std::fs::create_dir_all(out)?;
     let shape = match config.localizer.kernel {
         langgrasp::config::KernelArg::Ellipse => KernelShape::Ellipse,
@@ -157,7 +211,12 @@ fn write_pictures(config: &Config, report: &ExecutionReport, out: &Path) -> Resu
     for s in &report.steps {
         let Some(r) = s.result() else { continue };
         let Some(det) = &r.detection else { continue };
-        let stem = format!("step{}_{}_{}", s.step.step, s.step.action, s.step.target.object.replace(' ', "_"));
+        let stem = format!(
+            "step{}_{}_{}",
+            s.step.step,
+            s.step.action,
+            s.step.target.object.replace(' ', "_")
+        );
         let dilated: Mask = dilate(&det.segment.mask, &element);
         let img = langgrasp::viz::overlay(
             &det.frame.rgb,
@@ -172,7 +231,13 @@ fn write_pictures(config: &Config, report: &ExecutionReport, out: &Path) -> Resu
         let ply = out.join(format!("{stem}.ply"));
         let mut f = std::io::BufWriter::new(std::fs::File::create(&ply)?);
         let ctx = det.localization.context.as_ref();
-        langgrasp::viz::write_scene_ply(&mut f, &det.localization.region, ctx, &r.alternatives, &config.gripper)?;
+        langgrasp::viz::write_scene_ply(
+            &mut f,
+            &det.localization.region,
+            ctx,
+            &r.alternatives,
+            &config.gripper,
+        )?;
         written.push(png.display().to_string());
         written.push(ply.display().to_string());
     }
@@ -191,8 +256,17 @@ pub(crate) fn demo(config: &Config, a: DemoArgs) -> CliResult {
         None
     } else {
         let items: &[&str] = match kind {
-            langgrasp::core::SceneKind::Table => &["hammer", "banana", "mug", "pen", "scissors", "apple"],
-            _ => &["basket", "apple", "orange", "water bottle", "mug", "screwdriver"],
+            langgrasp::core::SceneKind::Table => {
+                &["hammer", "banana", "mug", "pen", "scissors", "apple"]
+            }
+            _ => &[
+                "basket",
+                "apple",
+                "orange",
+                "water bottle",
+                "mug",
+                "screwdriver",
+            ],
         };
         Some(items.iter().map(|s| s.to_string()).collect())
     };
@@ -202,8 +276,17 @@ pub(crate) fn demo(config: &Config, a: DemoArgs) -> CliResult {
         objects,
         count: None,
     };
-    let session = SimSession::with_observer(&cfg, &spec, SimSession::offline_parser(), Some(Box::new(print_event)))?;
-    println!("scene: {} ({})", session.scene.objects.join(", "), spec.kind.as_str());
+    let session = SimSession::with_observer(
+        &cfg,
+        &spec,
+        SimSession::offline_parser(),
+        Some(Box::new(print_event)),
+    )?;
+    println!(
+        "scene: {} ({})",
+        session.scene.objects.join(", "),
+        spec.kind.as_str()
+    );
     println!("user: {}", a.instruction);
     let mut dialogue = Dialogue::from_user(&a.instruction);
     let interactive = !a.non_interactive && std::io::stdin().is_terminal();
@@ -246,7 +329,9 @@ fn labels_in_dir(dir: &Path) -> Result<Vec<String>, Box<dyn std::error::Error>> 
     let mut names = Vec::new();
     for entry in std::fs::read_dir(dir)? {
         let name = entry?.file_name().to_string_lossy().to_string();
-        let Some(stem) = name.strip_suffix(".png") else { continue };
+        let Some(stem) = name.strip_suffix(".png") else {
+            continue;
+        };
         let object = stem.split('.').next().unwrap_or(stem);
         let object = match object.rsplit_once('_') {
             Some((o, k)) if k.chars().all(|c| c.is_ascii_digit()) => o,
@@ -265,7 +350,11 @@ fn load_parser(llm: Option<&Path>) -> Result<Box<dyn IntentParser>, Box<dyn std:
     Ok(match llm {
         Some(p) => {
             let text = std::fs::read_to_string(p)?;
-            let cfg: ChatConfig = if text.trim_start().starts_with('{') { serde_json::from_str(&text)? } else { toml::from_str(&text)? };
+            let cfg: ChatConfig = if text.trim_start().starts_with('{') {
+                serde_json::from_str(&text)?
+            } else {
+                toml::from_str(&text)?
+            };
             Box::new(ChatIntentParser::new(cfg)?)
         }
         None => Box::new(CommonsenseParser::new()),
@@ -276,14 +365,24 @@ pub(crate) fn run(config: &Config, a: RunArgs) -> CliResult {
     let info = CameraInfo::load(&a.intrinsics)?;
     let rgb = langgrasp::core::camera::load_rgb_png(&a.rgb)?;
     let depth = langgrasp::core::DepthImage::load_png(&a.depth, info.depth_scale)?;
-    let mut frame = RgbdFrame::new(rgb, depth, info.intrinsics, config.camera.camera_to_world()?)?;
+    let mut frame = RgbdFrame::new(
+        rgb,
+        depth,
+        info.intrinsics,
+        config.camera.camera_to_world()?,
+    )?;
     if config.camera.auto_level {
         frame.camera_to_world = langgrasp::realcam::level_from_table(&frame)?;
     }
     let (segmenter, mut objects): (Box<dyn PartSegmenter>, Vec<String>) = match &a.mask_dir {
-        Some(dir) => (Box::new(langgrasp::seg::MaskFileSegmenter::from_dir(dir.clone())), labels_in_dir(dir)?),
+        Some(dir) => (
+            Box::new(langgrasp::seg::MaskFileSegmenter::from_dir(dir.clone())),
+            labels_in_dir(dir)?,
+        ),
         None if a.color_segmenter => (Box::new(langgrasp::seg::ColorSegmenter::new()), Vec::new()),
-        None => return Err("give --mask-dir DIR (masks named by label) or --color-segmenter".into()),
+        None => {
+            return Err("give --mask-dir DIR (masks named by label) or --color-segmenter".into());
+        }
     };
     if !a.objects.is_empty() {
         objects = a.objects.clone();
@@ -331,7 +430,10 @@ pub(crate) fn run(config: &Config, a: RunArgs) -> CliResult {
         let mut rows = Vec::new();
         for s in &report.steps {
             if let Some(r) = s.result() {
-                rows.extend(langgrasp::grasp::npy::grasps_to_rows(&r.alternatives, s.step.step as f32));
+                rows.extend(langgrasp::grasp::npy::grasps_to_rows(
+                    &r.alternatives,
+                    s.step.step as f32,
+                ));
             }
         }
         std::fs::write(path, langgrasp::grasp::npy::encode_graspnet_npy(&rows))?;
@@ -339,7 +441,11 @@ pub(crate) fn run(config: &Config, a: RunArgs) -> CliResult {
     if let Some(out) = &a.out {
         write_pictures(config, &report, out)?;
     }
-    Ok(if report.success() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    Ok(if report.success() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 pub(crate) fn eval_intent(_config: &Config, a: EvalIntentArgs) -> CliResult {
@@ -354,14 +460,26 @@ pub(crate) fn eval_intent(_config: &Config, a: EvalIntentArgs) -> CliResult {
 }
 
 pub(crate) fn eval_localization(config: &Config, a: EvalLocalizationArgs) -> CliResult {
-    let pb = progress_bar(langgrasp::eval::TABLE4_TARGETS.len() * a.trials, "Table 4 trials");
-    let rows = langgrasp::eval::localization_experiment(config, &Strategy::ALL, a.trials, a.seed, &mut |d, _| {
-        pb.set_position(d as u64)
-    })?;
+    let pb = progress_bar(
+        langgrasp::eval::TABLE4_TARGETS.len() * a.trials,
+        "Table 4 trials",
+    );
+    let rows = langgrasp::eval::localization_experiment(
+        config,
+        &Strategy::ALL,
+        a.trials,
+        a.seed,
+        &mut |d, _| pb.set_position(d as u64),
+    )?;
     pb.finish_and_clear();
     println!("{}", langgrasp::eval::localization_table(&rows));
     if let Some(p) = &a.json {
-        std::fs::write(p, serde_json::to_string_pretty(&json!({ "trials": a.trials, "seed": a.seed, "rows": rows }))?)?;
+        std::fs::write(
+            p,
+            serde_json::to_string_pretty(
+                &json!({ "trials": a.trials, "seed": a.seed, "rows": rows }),
+            )?,
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -370,10 +488,17 @@ pub(crate) fn eval_e2e(config: &Config, a: EvalE2eArgs) -> CliResult {
     let cases = harness::load_cases(&a.cases)?;
     let per_level = 15;
     let pb = progress_bar(0, "Table 5 trials");
-    let report = langgrasp::eval::e2e_experiment(config, &cases, per_level, a.trials_per_case, a.seed, &mut |d, t| {
-        pb.set_length(t as u64);
-        pb.set_position(d as u64)
-    })?;
+    let report = langgrasp::eval::e2e_experiment(
+        config,
+        &cases,
+        per_level,
+        a.trials_per_case,
+        a.seed,
+        &mut |d, t| {
+            pb.set_length(t as u64);
+            pb.set_position(d as u64)
+        },
+    )?;
     pb.finish_and_clear();
     println!("{}", langgrasp::eval::e2e_table(&report));
     if let Some(p) = &a.json {
@@ -399,8 +524,20 @@ pub(crate) fn scene(config: &Config, a: SceneArgs) -> CliResult {
     let files = save_frame(&frame, &a.out, "frame")?;
     world.scene().save(a.out.join("scene.json"))?;
     let meshes = world.export_meshes(a.out.join("meshes"), MeshFrame::World, MeshFormat::Ply)?;
-    println!("scene: {} ({})", world.scene().object_names().join(", "), spec.kind.as_str());
-    println!("wrote {} {} {} {} and {} meshes to {}", files.rgb.display(), files.depth.display(), files.intrinsics.display(), files.pose.display(), meshes.len(), a.out.display());
+    println!(
+        "scene: {} ({})",
+        world.scene().object_names().join(", "),
+        spec.kind.as_str()
+    );
+    println!(
+        "wrote {} {} {} {} and {} meshes to {}",
+        files.rgb.display(),
+        files.depth.display(),
+        files.intrinsics.display(),
+        files.pose.display(),
+        meshes.len(),
+        a.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -417,15 +554,27 @@ pub(crate) fn finetune(a: FinetuneArgs) -> CliResult {
     std::fs::create_dir_all(&a.out)?;
     ds.write(a.out.join("train.jsonl"), a.out.join("validation.jsonl"))?;
     println!("{}", ds.stats.table());
-    println!("wrote {} training and {} validation dialogues to {}", ds.train.len(), ds.validation.len(), a.out.display());
+    println!(
+        "wrote {} training and {} validation dialogues to {}",
+        ds.train.len(),
+        ds.validation.len(),
+        a.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 
-pub(crate) fn calibrate(config: &Config, a: CalibrateArgs, config_path: Option<&Path>) -> CliResult {
+pub(crate) fn calibrate(
+    config: &Config,
+    a: CalibrateArgs,
+    config_path: Option<&Path>,
+) -> CliResult {
     let r = langgrasp::core::calibration::calibrate_file(&a.pairs)?;
     let t = r.camera_to_gripper.translation.vector;
     let q = r.camera_to_gripper.rotation;
-    println!("camera → gripper: translation [{:.5}, {:.5}, {:.5}] m, rotation xyzw [{:.6}, {:.6}, {:.6}, {:.6}]", t.x, t.y, t.z, q.i, q.j, q.k, q.w);
+    println!(
+        "camera → gripper: translation [{:.5}, {:.5}, {:.5}] m, rotation xyzw [{:.6}, {:.6}, {:.6}, {:.6}]",
+        t.x, t.y, t.z, q.i, q.j, q.k, q.w
+    );
     println!(
         "residuals: {:.4}° rotation, {:.2} mm translation over {} motions of {} stations",
         r.rotation_residual_deg,
@@ -434,7 +583,11 @@ pub(crate) fn calibrate(config: &Config, a: CalibrateArgs, config_path: Option<&
         r.pairs_used
     );
     if let Some(path) = a.write_config.as_deref().or(config_path) {
-        let mut c = if path.exists() { Config::load(path)? } else { config.clone() };
+        let mut c = if path.exists() {
+            Config::load(path)?
+        } else {
+            config.clone()
+        };
         c.camera.camera_to_gripper = Some(langgrasp::config::PoseConfig {
             translation_m: [t.x as f32, t.y as f32, t.z as f32],
             rotation_xyzw: [q.i as f32, q.j as f32, q.k as f32, q.w as f32],

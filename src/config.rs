@@ -147,14 +147,17 @@ impl LocalizerConfig {
 
     /// Builds the localizer.
     pub fn build(&self) -> Result<Box<dyn Localizer>> {
-        if self.kernel_size_px == 0 || self.kernel_size_px % 2 == 0 {
+        if self.kernel_size_px == 0 || self.kernel_size_px.is_multiple_of(2) {
             return Err(Error::invalid(
                 "localizer.kernel_size_px",
                 format!("{} must be odd", self.kernel_size_px),
             ));
         }
         if !(self.near_m >= 0.0 && self.far_m > self.near_m) {
-            return Err(Error::invalid("localizer.near_m/far_m", "need 0 <= near_m < far_m"));
+            return Err(Error::invalid(
+                "localizer.near_m/far_m",
+                "need 0 <= near_m < far_m",
+            ));
         }
         let range = DepthRange {
             near_m: self.near_m,
@@ -272,7 +275,13 @@ impl CameraConfig {
     pub fn camera_to_world(&self) -> Result<Isometry3<f32>> {
         let [x, y, z, w] = self.rotation_xyzw;
         let q = Quaternion::new(w, x, y, z);
-        if !q.coords.iter().chain(&self.translation_m).all(|v| v.is_finite()) || q.norm() < 1e-6 {
+        if !q
+            .coords
+            .iter()
+            .chain(&self.translation_m)
+            .all(|v| v.is_finite())
+            || q.norm() < 1e-6
+        {
             return Err(Error::invalid("camera", "non-finite or zero rotation"));
         }
         Ok(Isometry3::from_parts(
@@ -312,7 +321,7 @@ impl Default for SimConfig {
 
 impl Config {
     /// Parses TOML (or JSON when the text starts with `{`).
-    pub fn from_str(text: &str) -> Result<Config> {
+    pub fn parse(text: &str) -> Result<Config> {
         let trimmed = text.trim_start();
         if trimmed.starts_with('{') {
             serde_json::from_str(text).map_err(|e| Error::Json {
@@ -334,7 +343,7 @@ impl Config {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_str(&text).map_err(|e| match e {
+        Self::parse(&text).map_err(|e| match e {
             Error::Json { reason, .. } => Error::Json {
                 what: path.display().to_string(),
                 reason,
@@ -360,15 +369,20 @@ mod tests {
     fn the_default_round_trips_and_partial_files_work() {
         let c = Config::default();
         let text = c.to_toml().unwrap();
-        assert_eq!(Config::from_str(&text).unwrap(), c);
-        let p = Config::from_str("[localizer]\nstrategy = \"box\"\nbox_margin_m = 0.03\n").unwrap();
+        assert_eq!(Config::parse(&text).unwrap(), c);
+        let p = Config::parse("[localizer]\nstrategy = \"box\"\nbox_margin_m = 0.03\n").unwrap();
         assert_eq!(p.localizer.strategy, Strategy::Box);
         assert_eq!(p.detector, DetectorConfig::default());
-        assert!(Config::from_str("[localizer]\nstrategy = \"magic\"\n").is_err());
-        assert!(Config::from_str("[localiser]\n").is_err(), "typos are caught");
-        let j = Config::from_str(r#"{"localizer": {"kernel_size_px": 31}}"#).unwrap();
+        assert!(Config::parse("[localizer]\nstrategy = \"magic\"\n").is_err());
+        assert!(Config::parse("[localiser]\n").is_err(), "typos are caught");
+        let j = Config::parse(r#"{"localizer": {"kernel_size_px": 31}}"#).unwrap();
         assert_eq!(j.localizer.kernel_size_px, 31);
-        assert!(j.localizer.with_strategy(Strategy::Expansion).build().is_ok());
+        assert!(
+            j.localizer
+                .with_strategy(Strategy::Expansion)
+                .build()
+                .is_ok()
+        );
         let even = LocalizerConfig {
             kernel_size_px: 14,
             ..LocalizerConfig::default()

@@ -96,7 +96,13 @@ pub struct LocalizationRow {
 /// Items per Table 4 scene (the target plus random others).
 const TABLE4_ITEMS: usize = 6;
 
-fn world_for(kind: SceneKind, seed: u64, must: &[&str], count: Option<usize>, config: &Config) -> Result<Arc<SimWorld>> {
+fn world_for(
+    kind: SceneKind,
+    seed: u64,
+    must: &[&str],
+    count: Option<usize>,
+    config: &Config,
+) -> Result<Arc<SimWorld>> {
     // A seed whose random draw cannot be laid out is replaced by a derived one.
     let mut last = None;
     for k in 0..4u64 {
@@ -111,7 +117,9 @@ fn world_for(kind: SceneKind, seed: u64, must: &[&str], count: Option<usize>, co
             Err(e) => last = Some(e),
         }
     }
-    Err(last.map(Error::from).unwrap_or_else(|| Error::invalid("scene", "could not be generated")))
+    Err(last
+        .map(Error::from)
+        .unwrap_or_else(|| Error::invalid("scene", "could not be generated")))
 }
 
 fn camera_for(world: &Arc<SimWorld>, config: &Config) -> Result<SimCamera> {
@@ -165,7 +173,13 @@ pub fn localization_experiment(
             .collect();
         for t in 0..trials {
             let s = seed.wrapping_add(t as u64);
-            let world = world_for(target.scene, s, &[target.object], Some(TABLE4_ITEMS), config)?;
+            let world = world_for(
+                target.scene,
+                s,
+                &[target.object],
+                Some(TABLE4_ITEMS),
+                config,
+            )?;
             let frame = camera_for(&world, config)?.capture_frame()?;
             let query = SegmentQuery {
                 object: target.object.into(),
@@ -177,7 +191,10 @@ pub fn localization_experiment(
                 object: target.object.into(),
                 part: target.part.map(Into::into),
             };
-            for (row, (strategy, localizer)) in target_rows.iter_mut().zip(strategies.iter().zip(&localizers)) {
+            for (row, (strategy, localizer)) in target_rows
+                .iter_mut()
+                .zip(strategies.iter().zip(&localizers))
+            {
                 let outcome = (|| -> Result<std::result::Result<bool, String>> {
                     let Some(seg) = segments.iter().find(|s| !s.mask.is_empty()) else {
                         return Ok(Err("not-in-view".into()));
@@ -202,7 +219,10 @@ pub fn localization_experiment(
                         return Ok(Err("no-grasp".into()));
                     };
                     let g_world = top.transformed(&frame.camera_to_world);
-                    if world.judge_grasp(&g_world, &grasp_target, 0.4).force_closure {
+                    if world
+                        .judge_grasp(&g_world, &grasp_target, 0.4)
+                        .force_closure
+                    {
                         row.force_closure_top1 += 1;
                     }
                     let j = world.judge_grasp(&g_world, &grasp_target, config.sim.mu);
@@ -228,7 +248,10 @@ pub fn localization_experiment(
 /// paper's figures beside ours.
 pub fn localization_table(rows: &[LocalizationRow]) -> String {
     let mut out = String::new();
-    let heads: Vec<String> = TABLE4_TARGETS.iter().map(|t| format!("{} ({})", t.label(), t.scene.as_str())).collect();
+    let heads: Vec<String> = TABLE4_TARGETS
+        .iter()
+        .map(|t| format!("{} ({})", t.label(), t.scene.as_str()))
+        .collect();
     out.push_str(&format!("{:<15}", "strategy"));
     for h in &heads {
         out.push_str(&format!(" | {h:>26}"));
@@ -244,8 +267,12 @@ pub fn localization_table(rows: &[LocalizationRow]) -> String {
         out.push_str(&format!("{s:<15}"));
         let (mut fc, mut n) = (0, 0);
         for t in &TABLE4_TARGETS {
-            let cell = rows.iter().find(|r| r.strategy == s && r.target == t.label());
-            let ours = cell.map(|r| format!("{}/{}", r.successes, r.trials)).unwrap_or_default();
+            let cell = rows
+                .iter()
+                .find(|r| r.strategy == s && r.target == t.label());
+            let ours = cell
+                .map(|r| format!("{}/{}", r.successes, r.trials))
+                .unwrap_or_default();
             let paper = PAPER_TABLE4
                 .iter()
                 .find(|(p, _)| *p == s)
@@ -263,7 +290,12 @@ pub fn localization_table(rows: &[LocalizationRow]) -> String {
     out.push_str("\nfailures:\n");
     for r in rows.iter().filter(|r| !r.failures.is_empty()) {
         let f: Vec<String> = r.failures.iter().map(|(k, v)| format!("{k} {v}")).collect();
-        out.push_str(&format!("  {:<14} {:<20} {}\n", r.strategy, r.target, f.join(", ")));
+        out.push_str(&format!(
+            "  {:<14} {:<20} {}\n",
+            r.strategy,
+            r.target,
+            f.join(", ")
+        ));
     }
     out
 }
@@ -377,7 +409,10 @@ pub fn e2e_experiment(
     }
     let mut levels = BTreeMap::new();
     for level in [Level::Simple, Level::Ordinary, Level::Complex] {
-        let ts: Vec<&E2eTrial> = trials.iter().filter(|t| t.level == level.as_str()).collect();
+        let ts: Vec<&E2eTrial> = trials
+            .iter()
+            .filter(|t| t.level == level.as_str())
+            .collect();
         if ts.is_empty() {
             continue;
         }
@@ -437,17 +472,26 @@ fn e2e_trial(config: &Config, case: &BenchCase, seed: u64) -> Result<E2eTrial> {
                     && target_purity(det, &s.step.target.object) < 0.8
                 {
                     pcl_ok = false;
-                    why.get_or_insert_with(|| format!("step {}: region off the target", s.step.step));
+                    why.get_or_insert_with(|| {
+                        format!("step {}: region off the target", s.step.step)
+                    });
                 }
             }
             StepOutcome::Failed(f) => {
                 match f.stage {
                     Stage::Segment | Stage::Localize => pcl_ok = false,
                     Stage::Detect | Stage::Safety => gpd_ok = false,
-                    Stage::Arm => {
-                        if s.step.action == Action::Grasp || matches!(f.error, Error::ArmFailed { failure: ArmFailure::Slipped, .. }) {
-                            gpd_ok = false
-                        }
+                    Stage::Arm
+                        if s.step.action == Action::Grasp
+                            || matches!(
+                                f.error,
+                                Error::ArmFailed {
+                                    failure: ArmFailure::Slipped,
+                                    ..
+                                }
+                            ) =>
+                    {
+                        gpd_ok = false
                     }
                     _ => {}
                 }
@@ -461,16 +505,22 @@ fn e2e_trial(config: &Config, case: &BenchCase, seed: u64) -> Result<E2eTrial> {
     // The world must end as the plan asked.
     let events = session.world.events();
     let mut world_ok = true;
-    for step in plan.steps.iter().filter(|s| matches!(s.action, Action::Place | Action::Handover)) {
+    for step in plan
+        .steps
+        .iter()
+        .filter(|s| matches!(s.action, Action::Place | Action::Handover))
+    {
         let obj = &step.target.object;
         let ok = match (step.action, step.destination.as_ref().map(|d| d.name())) {
-            (Action::Handover, _) => events.iter().any(|e| matches!(e, WorldEvent::HandedOver(h) if &h.object == obj)),
-            (_, Some("table")) => events
+            (Action::Handover, _) => events
                 .iter()
-                .any(|e| matches!(e, WorldEvent::Placed(p) if &p.object == obj && p.support == "table")),
-            (_, Some("cabinet")) => events
-                .iter()
-                .any(|e| matches!(e, WorldEvent::Placed(p) if &p.object == obj && p.support == "shelf")),
+                .any(|e| matches!(e, WorldEvent::HandedOver(h) if &h.object == obj)),
+            (_, Some("table")) => events.iter().any(
+                |e| matches!(e, WorldEvent::Placed(p) if &p.object == obj && p.support == "table"),
+            ),
+            (_, Some("cabinet")) => events.iter().any(
+                |e| matches!(e, WorldEvent::Placed(p) if &p.object == obj && p.support == "shelf"),
+            ),
             (_, Some(container)) => events.iter().any(|e| {
                 matches!(e, WorldEvent::Placed(p) if &p.object == obj
                     && (p.inside.as_deref() == Some(container) || p.support == container))
@@ -483,7 +533,11 @@ fn e2e_trial(config: &Config, case: &BenchCase, seed: u64) -> Result<E2eTrial> {
         }
     }
     trial.success = report.success() && world_ok && trial.pcl && trial.gpd;
-    trial.why = if trial.success { None } else { why.or(Some("unknown".into())) };
+    trial.why = if trial.success {
+        None
+    } else {
+        why.or(Some("unknown".into()))
+    };
     Ok(trial)
 }
 

@@ -7,7 +7,9 @@
 //! the camera's `x`. That is all the pipeline needs to know which way is up
 //! and where the table is.
 
-use langgrasp_core::nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use langgrasp_core::nalgebra::{
+    Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
 use langgrasp_core::{Error, Result, RgbdFrame};
 use langgrasp_pcl::{DepthRange, RansacParams, deproject_full, fit_plane_ransac, voxel_downsample};
 
@@ -31,7 +33,11 @@ pub fn level_from_table(frame: &RgbdFrame) -> Result<Isometry3<f32>> {
     if fit.inliers.len() * 5 < cloud.len() {
         return Err(Error::invalid(
             "frame",
-            format!("no dominant table plane ({} of {} points)", fit.inliers.len(), cloud.len()),
+            format!(
+                "no dominant table plane ({} of {} points)",
+                fit.inliers.len(),
+                cloud.len()
+            ),
         ));
     }
     // Orient the normal toward the camera (at the origin).
@@ -74,7 +80,11 @@ mod tests {
         let d = DepthImage::from_metres(80, 60, &depth, 0.001).unwrap();
         let frame = RgbdFrame::new(RgbImage::new(80, 60), d, k, Isometry3::identity()).unwrap();
         let t = level_from_table(&frame).unwrap();
-        assert!((t.translation.vector.z - 0.7).abs() < 0.01, "{}", t.translation.vector);
+        assert!(
+            (t.translation.vector.z - 0.7).abs() < 0.01,
+            "{}",
+            t.translation.vector
+        );
         // a table point maps to z = 0
         let p = k.deproject(40.0, 50.0, frame.depth.depth_m(40, 50).unwrap());
         assert!((t * p).z.abs() < 0.01);

@@ -15,9 +15,9 @@
 //! ```
 
 use crate::config::Config;
-use langgrasp_core::pipeline::{ExecutionReport, PlaceTargets};
+use langgrasp_core::pipeline::{ExecutionReport, Observer, PlaceTargets};
 use langgrasp_core::{
-    Dialogue, IntentParser, LangGrasp, PartSegmenter, PipelineEvent, Plan, Result, SceneContext,
+    Dialogue, IntentParser, LangGrasp, PartSegmenter, Plan, Result, SceneContext,
 };
 use langgrasp_llm::commonsense::CommonsenseParser;
 use langgrasp_seg::{ErrorModel, SimSegmenter};
@@ -61,7 +61,7 @@ impl SimSession {
         config: &Config,
         spec: &SceneSpec,
         parser: Box<dyn IntentParser>,
-        observer: Option<Box<dyn Fn(&PipelineEvent) + Send + Sync>>,
+        observer: Option<Observer>,
     ) -> Result<Self> {
         let world = Arc::new(SimWorld::from_spec(spec)?.with_gripper(config.gripper)?);
         Self::from_world(config, world, spec.seed, parser, observer)
@@ -74,7 +74,7 @@ impl SimSession {
         world: Arc<SimWorld>,
         seed: u64,
         parser: Box<dyn IntentParser>,
-        observer: Option<Box<dyn Fn(&PipelineEvent) + Send + Sync>>,
+        observer: Option<Observer>,
     ) -> Result<Self> {
         let camera = SimCamera::new(world.clone())
             .with_resolution(config.sim.width, config.sim.height)?
@@ -112,7 +112,11 @@ impl SimSession {
     }
 
     /// Runs the dialogue to a plan (asking `answer` after each question).
-    pub fn converse(&self, dialogue: &mut Dialogue, answer: &mut dyn FnMut(&str) -> Option<String>) -> Result<Plan> {
+    pub fn converse(
+        &self,
+        dialogue: &mut Dialogue,
+        answer: &mut dyn FnMut(&str) -> Option<String>,
+    ) -> Result<Plan> {
         self.pipeline.converse(&self.scene, dialogue, answer)
     }
 
@@ -122,7 +126,11 @@ impl SimSession {
     }
 
     /// Dialogue, then execution.
-    pub fn run(&self, dialogue: &mut Dialogue, answer: &mut dyn FnMut(&str) -> Option<String>) -> Result<ExecutionReport> {
+    pub fn run(
+        &self,
+        dialogue: &mut Dialogue,
+        answer: &mut dyn FnMut(&str) -> Option<String>,
+    ) -> Result<ExecutionReport> {
         let plan = self.converse(dialogue, answer)?;
         self.execute(&plan)
     }

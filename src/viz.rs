@@ -106,8 +106,8 @@ pub fn overlay(
         for i in m.indices() {
             let (u, v) = (i % m.width(), i / m.width());
             let p = img.get_pixel_mut(u, v);
-            for c in 0..3 {
-                p.0[c] = ((u16::from(p.0[c]) + u16::from(MASK_RGB[c])) / 2) as u8;
+            for (c, m) in p.0.iter_mut().zip(MASK_RGB) {
+                *c = ((u16::from(*c) + u16::from(m)) / 2) as u8;
             }
         }
     }
@@ -127,7 +127,11 @@ pub fn overlay(
     }
     // Draw the alternatives first so the best one is on top.
     for (rank, g) in grasps.iter().enumerate().rev() {
-        let (rgb, thick) = if rank == 0 { (TOP_RGB, 3) } else { (ALT_RGB, 1) };
+        let (rgb, thick) = if rank == 0 {
+            (TOP_RGB, 3)
+        } else {
+            (ALT_RGB, 1)
+        };
         for bx in gripper_boxes(g, gripper) {
             let px: Vec<Option<(f32, f32)>> = bx.iter().map(|p| intrinsics.project(p)).collect();
             for (a, b) in EDGES {
@@ -157,7 +161,14 @@ pub fn write_scene_ply(
     verts.extend(region.points.iter().map(|p| (*p, [40, 200, 255])));
     let mut faces: Vec<[usize; 4]> = Vec::new();
     // Quads of a box by corner index.
-    const QUADS: [[usize; 4]; 6] = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+    const QUADS: [[usize; 4]; 6] = [
+        [0, 1, 3, 2],
+        [4, 6, 7, 5],
+        [0, 4, 5, 1],
+        [2, 3, 7, 6],
+        [0, 2, 6, 4],
+        [1, 5, 7, 3],
+    ];
     for (rank, g) in grasps.iter().enumerate() {
         let rgb = if rank == 0 { TOP_RGB } else { ALT_RGB };
         for bx in gripper_boxes(g, gripper) {
@@ -166,11 +177,21 @@ pub fn write_scene_ply(
             faces.extend(QUADS.iter().map(|q| q.map(|i| base + i)));
         }
     }
-    writeln!(out, "ply\nformat ascii 1.0\ncomment langgrasp scene: region, context, grasps (camera frame, metres)")?;
+    writeln!(
+        out,
+        "ply\nformat ascii 1.0\ncomment langgrasp scene: region, context, grasps (camera frame, metres)"
+    )?;
     writeln!(out, "element vertex {}", verts.len())?;
     writeln!(out, "property float x\nproperty float y\nproperty float z")?;
-    writeln!(out, "property uchar red\nproperty uchar green\nproperty uchar blue")?;
-    writeln!(out, "element face {}\nproperty list uchar int vertex_indices\nend_header", faces.len())?;
+    writeln!(
+        out,
+        "property uchar red\nproperty uchar green\nproperty uchar blue"
+    )?;
+    writeln!(
+        out,
+        "element face {}\nproperty list uchar int vertex_indices\nend_header",
+        faces.len()
+    )?;
     for (p, c) in &verts {
         writeln!(out, "{} {} {} {} {} {}", p.x, p.y, p.z, c[0], c[1], c[2])?;
     }
@@ -187,15 +208,54 @@ mod tests {
     #[test]
     fn the_top_grasp_is_drawn_where_it_projects() {
         let k = CameraIntrinsics::new(64, 48, 60.0, 60.0, 31.5, 23.5).unwrap();
-        let g = Grasp::from_axes(Point3::new(0.0, 0.0, 0.5), Vector3::z(), Vector3::x(), 0.05, 0.02, 0.02).unwrap();
-        let img = overlay(&RgbImage::new(64, 48), &k, None, None, &[g], &Gripper::default());
+        let g = Grasp::from_axes(
+            Point3::new(0.0, 0.0, 0.5),
+            Vector3::z(),
+            Vector3::x(),
+            0.05,
+            0.02,
+            0.02,
+        )
+        .unwrap();
+        let img = overlay(
+            &RgbImage::new(64, 48),
+            &k,
+            None,
+            None,
+            &[g],
+            &Gripper::default(),
+        );
         // the fingers sit about ±0.03 m to the sides: ±3.6 px at 0.5 m
-        let green = img.enumerate_pixels().filter(|(_, _, p)| p.0 == TOP_RGB).count();
+        let green = img
+            .enumerate_pixels()
+            .filter(|(_, _, p)| p.0 == TOP_RGB)
+            .count();
         assert!(green > 20, "{green}");
         assert_ne!(img.get_pixel(31 + 4, 23).0, [0, 0, 0]);
         let mut ply = Vec::new();
-        write_scene_ply(&mut ply, &PointCloud::from_points(vec![Point3::new(0.0, 0.0, 0.5)]), None, &[Grasp { score: 1.0, ..Grasp::from_axes(Point3::new(0.0, 0.0, 0.5), Vector3::z(), Vector3::x(), 0.05, 0.02, 0.02).unwrap() }], &Gripper::default()).unwrap();
+        write_scene_ply(
+            &mut ply,
+            &PointCloud::from_points(vec![Point3::new(0.0, 0.0, 0.5)]),
+            None,
+            &[Grasp {
+                score: 1.0,
+                ..Grasp::from_axes(
+                    Point3::new(0.0, 0.0, 0.5),
+                    Vector3::z(),
+                    Vector3::x(),
+                    0.05,
+                    0.02,
+                    0.02,
+                )
+                .unwrap()
+            }],
+            &Gripper::default(),
+        )
+        .unwrap();
         let text = String::from_utf8(ply).unwrap();
-        assert!(text.contains("element vertex 25") && text.contains("element face 18"), "{text}");
+        assert!(
+            text.contains("element vertex 25") && text.contains("element face 18"),
+            "{text}"
+        );
     }
 }

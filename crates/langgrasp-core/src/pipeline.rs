@@ -256,7 +256,8 @@ impl ExecutionReport {
     }
 }
 
-type Observer = Box<dyn Fn(&PipelineEvent) + Send + Sync>;
+/// A callback for every [`PipelineEvent`].
+pub type Observer = Box<dyn Fn(&PipelineEvent) + Send + Sync>;
 
 /// The composed pipeline. Build it with [`LangGrasp::builder`].
 pub struct LangGrasp {
