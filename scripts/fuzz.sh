@@ -4,6 +4,7 @@
 #
 #   scripts/fuzz.sh [SECONDS] [TARGET...]     # default 60 s, every target
 #   FUZZ_RUNS=1000000 scripts/fuzz.sh 0 plan_json   # a run count instead of a time
+#   FUZZ_RUNS=1000000 scripts/fuzz.sh 300 ply       # whichever comes first
 #
 # Toolchain: stable Rust with RUSTC_BOOTSTRAP=1 (cargo-fuzz passes nightly-only
 # -Z flags for the sanitizer and the coverage instrumentation). Sanitizer:
@@ -49,7 +50,9 @@ status=0
 declare -A RESULT
 for t in "${TARGETS[@]}"; do
     mkdir -p "corpus/$t" "seeds/$t"
-    if [ -n "${FUZZ_RUNS:-}" ]; then
+    if [ -n "${FUZZ_RUNS:-}" ] && [ "$SECONDS_PER_TARGET" -gt 0 ]; then
+        limit="-runs=$FUZZ_RUNS -max_total_time=$SECONDS_PER_TARGET"
+    elif [ -n "${FUZZ_RUNS:-}" ]; then
         limit="-runs=$FUZZ_RUNS"
     else
         limit="-max_total_time=$SECONDS_PER_TARGET"

@@ -14,7 +14,10 @@ fuzz_target!(|data: &[u8]| {
     let again = decode_graspnet_npy(&encode_graspnet_npy(&rows)).expect("encoded rows decode");
     assert_eq!(again.len(), rows.len());
     for (a, b) in rows.iter().zip(&again) {
-        assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "npy round trip");
+        assert!(
+            a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "npy round trip"
+        );
     }
     if let Ok(grasps) = rows_to_grasps(&rows) {
         assert_eq!(grasps.len(), rows.len());

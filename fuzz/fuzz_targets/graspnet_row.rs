@@ -37,7 +37,11 @@ fn structured(bytes: &[u8]) -> Option<Vec<f32>> {
     for i in 0..3 {
         for j in 0..3 {
             let raw = next().unwrap_or(0.0);
-            let eps = if raw.is_finite() { (raw.fract()) * 2e-3 } else { 0.0 };
+            let eps = if raw.is_finite() {
+                (raw.fract()) * 2e-3
+            } else {
+                0.0
+            };
             row.push(gn[(i, j)] + eps);
         }
     }
@@ -66,31 +70,23 @@ fuzz_target!(|data: &[u8]| {
     assert_eq!(id.to_bits(), row[16].to_bits());
     assert!(g.validate().is_ok());
     assert!(g.width_m >= 0.0 && g.height_m >= 0.0);
-    assert_eq!((g.score, g.width_m, g.height_m, g.depth_m), (row[0], row[1], row[2], row[3]));
+    assert_eq!(
+        (g.score, g.width_m, g.height_m, g.depth_m),
+        (row[0], row[1], row[2], row[3])
+    );
     assert_eq!(g.pose.translation.vector.as_slice(), &row[13..16]);
     let input = Matrix3::from_row_slice(&row[4..13]);
     let decoded = g.graspnet_rotation();
     let diff = (decoded - input).abs().max();
-    // Finding of this target (fuzz/regressions/graspnet_row/half_turn_decoded_wrong.bin):
-    // `from_graspnet` re-orthonormalises with `Rotation3::from_matrix_eps`
-    // started at the identity, which does not move for a half turn (its
-    // "torque" is zero for a symmetric matrix) and converges slowly near
-    // one, so rotations close to 180° decode to a wrong rotation. Until
-    // grasp.rs is fixed, only rotations within 8° of a half turn may be off.
-    let trace = input[(0, 1)] + input[(1, 2)] + input[(2, 0)];
-    let angle = ((trace - 1.0) * 0.5).clamp(-1.0, 1.0).acos();
-    assert!(
-        diff < 1e-2 || angle > std::f32::consts::PI - 0.14,
-        "decoded rotation is {diff} from the row's matrix (angle {angle} rad):\n{input}\n{decoded}"
-    );
-    if diff >= 1e-2 {
-        return;
-    }
+    // Finding of this target (fuzz/regressions/graspnet_row/half_turn_decoded_wrong.bin,
+    // fixed in grasp.rs): half turns used to decode to a wrong rotation.
+    assert!(diff < 1e-2, "decoded rotation is {diff} from the row's matrix:\n{input}\n{decoded}");
     let again = g.to_graspnet(id);
     let (g2, id2) = Grasp::from_graspnet(&again).expect("an encoded grasp decodes");
     assert_eq!(id2.to_bits(), id.to_bits());
     // Compare matrices, not `angle_to`: acos near 1 in f32 is far coarser than 1e-5.
     let rot_err = (g2.graspnet_rotation() - decoded).abs().max();
+    // fuzz/regressions/graspnet_row/half_turn_round_trip.bin (fixed).
     assert!(rot_err < 1e-5, "round trip rotation differs by {rot_err}");
     assert_eq!(g2.pose.translation, g.pose.translation);
 });

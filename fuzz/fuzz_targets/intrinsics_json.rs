@@ -34,11 +34,16 @@ fuzz_target!(|data: &[u8]| {
     // accepts fx = 6.8e89, which is infinite as f32, so every projection of
     // such a camera is NaN. Until validate refuses it, the oracle is gated.)
     let p = k.deproject(k.cx as f32, k.cy as f32, 1.0);
-    let fits_f32 = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| (*v as f32).is_finite());
+    let fits_f32 = [k.fx, k.fy, k.cx, k.cy]
+        .iter()
+        .all(|v| (*v as f32).is_finite());
     if let Some((u, v)) = k.project(&p)
         && fits_f32
     {
-        assert!(u.is_finite() && v.is_finite(), "{k:?} projects {p:?} to ({u}, {v})");
+        assert!(
+            u.is_finite() && v.is_finite(),
+            "{k:?} projects {p:?} to ({u}, {v})"
+        );
     }
     let _ = k.project_to_pixel(&p);
     let _ = k.pixel_count();

@@ -45,13 +45,22 @@ fn check_request(line: &str) {
                 p[1].as_f64().expect("y") as f32,
                 p[2].as_f64().expect("z") as f32,
             );
-            assert!(ws.check_point("move", &p).is_ok(), "bridge moved outside the client workspace: {line}");
+            assert!(
+                ws.check_point("move", &p).is_ok(),
+                "bridge moved outside the client workspace: {line}"
+            );
             let speed = v["speed_m_s"].as_f64().expect("speed") as f32;
-            assert!(speed > 0.0 && speed <= ws.max_speed_m_s, "speed over the limit: {line}");
+            assert!(
+                speed > 0.0 && speed <= ws.max_speed_m_s,
+                "speed over the limit: {line}"
+            );
         }
         Some("close") => {
             let force = v["force_n"].as_f64().expect("force") as f32;
-            assert!((0.0..=ws.max_force_n).contains(&force), "force over the limit: {line}");
+            assert!(
+                (0.0..=ws.max_force_n).contains(&force),
+                "force over the limit: {line}"
+            );
         }
         _ => {}
     }
@@ -85,7 +94,11 @@ fn serve(lines: Vec<String>) {
             Err(_) => break,
         }
         let reply = line.replace("@ID", &last_id.to_string());
-        if out.write_all(reply.as_bytes()).and_then(|_| out.write_all(b"\n")).is_err() {
+        if out
+            .write_all(reply.as_bytes())
+            .and_then(|_| out.write_all(b"\n"))
+            .is_err()
+        {
             break;
         }
     }
@@ -121,7 +134,11 @@ fn command(kind: u8) -> ArmCommand {
             lift_m: 0.1,
             motion: Motion::default(),
         },
-        2 => ArmCommand::Place { pose, depth_m: 0.02, motion: Motion::default() },
+        2 => ArmCommand::Place {
+            pose,
+            depth_m: 0.02,
+            motion: Motion::default(),
+        },
         3 => ArmCommand::Handover {
             pose,
             depth_m: 0.02,
@@ -152,7 +169,10 @@ fuzz_target!(|data: &[u8]| {
         let eff = arm.workspace();
         let client = client_workspace();
         for i in 0..3 {
-            assert!(eff.min_m[i] >= client.min_m[i] && eff.max_m[i] <= client.max_m[i], "effective box wider than the client's");
+            assert!(
+                eff.min_m[i] >= client.min_m[i] && eff.max_m[i] <= client.max_m[i],
+                "effective box wider than the client's"
+            );
         }
         assert!(eff.max_speed_m_s <= client.max_speed_m_s && eff.max_force_n <= client.max_force_n);
         let _ = arm.execute(&command(kind));

@@ -36,16 +36,26 @@ fuzz_target!(|data: &[u8]| {
     for kind in [None, Some(SceneKind::Table), Some(SceneKind::Cabinet)] {
         let v_small = plan.validate(&small, kind);
         let v_all = plan.validate(&all, kind);
-        assert_eq!(v_small, back.validate(&small, kind), "verdict after round trip");
+        assert_eq!(
+            v_small,
+            back.validate(&small, kind),
+            "verdict after round trip"
+        );
         if let Err(e) = &v_small {
             assert!(!e.violations().is_empty());
             assert!(e.violations().iter().all(|v| !v.path.is_empty()));
             let _ = e.to_string();
         } else {
-            assert!(v_all.is_ok(), "valid for a subset scene but not for all objects: {v_all:?}");
+            assert!(
+                v_all.is_ok(),
+                "valid for a subset scene but not for all objects: {v_all:?}"
+            );
         }
         if v_all.is_ok() {
-            assert!(plan.validate(&all, None).is_ok(), "valid for a kind but not for None");
+            assert!(
+                plan.validate(&all, None).is_ok(),
+                "valid for a kind but not for None"
+            );
         }
     }
     // An empty scene accepts nothing that names an object.

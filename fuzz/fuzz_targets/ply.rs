@@ -16,7 +16,10 @@ fuzz_target!(|data: &[u8]| {
     assert!(cloud.colors.as_ref().is_none_or(|v| v.len() == n));
     assert!(cloud.pixels.as_ref().is_none_or(|v| v.len() == n));
     let bits = |c: &langgrasp_core::PointCloud| -> Vec<u32> {
-        c.points.iter().flat_map(|p| p.coords.iter().map(|x| x.to_bits()).collect::<Vec<_>>()).collect()
+        c.points
+            .iter()
+            .flat_map(|p| p.coords.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            .collect()
     };
     if let Ok(bytes) = write_ply_bytes(&cloud, PlyFormat::BinaryLittleEndian) {
         let back = read_ply_bytes(&bytes, "round-trip.ply").expect("a written PLY reads back");

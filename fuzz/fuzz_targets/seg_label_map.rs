@@ -11,7 +11,9 @@
 #![no_main]
 
 use langgrasp_core::nalgebra::Isometry3;
-use langgrasp_core::{CameraIntrinsics, DepthImage, PartSegmenter, RgbImage, RgbdFrame, SegmentQuery};
+use langgrasp_core::{
+    CameraIntrinsics, DepthImage, PartSegmenter, RgbImage, RgbdFrame, SegmentQuery,
+};
 use langgrasp_seg::mask_file::{load_label_map, load_legend};
 use langgrasp_seg::{MaskFileSegmenter, MissingLabel};
 use libfuzzer_sys::fuzz_target;
@@ -55,10 +57,15 @@ fuzz_target!(|data: &[u8]| {
     let k = CameraIntrinsics::new(w, h, 100.0, 100.0, f64::from(w) / 2.0, f64::from(h) / 2.0)
         .expect("intrinsics");
     let depth = DepthImage::new(w, h, vec![500; ids.len()], 0.001).expect("depth");
-    let frame = RgbdFrame::new(RgbImage::new(w, h), depth, k, Isometry3::identity()).expect("frame");
+    let frame =
+        RgbdFrame::new(RgbImage::new(w, h), depth, k, Isometry3::identity()).expect("frame");
     for missing in [MissingLabel::Error, MissingLabel::Empty] {
-        let seg = MaskFileSegmenter::from_label_map(&map_path, &legend_path).with_missing_label(missing);
-        for q in [SegmentQuery::object("banana"), SegmentQuery::part("hammer", "handle")] {
+        let seg =
+            MaskFileSegmenter::from_label_map(&map_path, &legend_path).with_missing_label(missing);
+        for q in [
+            SegmentQuery::object("banana"),
+            SegmentQuery::part("hammer", "handle"),
+        ] {
             if let Ok(segments) = seg.segment(&frame, &q) {
                 for s in segments {
                     assert_eq!((s.mask.width(), s.mask.height()), (w, h));

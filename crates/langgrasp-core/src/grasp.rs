@@ -147,12 +147,9 @@ impl Grasp {
             r_gn.column(2).into_owned(),
             r_gn.column(0).into_owned(),
         ]);
-        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_eps(
-            &ours,
-            1e-7,
-            100,
-            Rotation3::identity(),
-        ));
+        // Nearly orthonormal (checked above): the quaternion of the matrix,
+        // renormalised, is its nearest rotation (exact for half turns too).
+        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(ours));
         let t = Translation3::new(row[13], row[14], row[15]);
         let g = Grasp {
             pose: Isometry3::from_parts(t, rot),

@@ -397,16 +397,13 @@ proptest! {
 }
 
 // ------------------------------------------------------------------------
-// Regression tests for bugs the fuzzers found in core code outside this
-// file. They fail today and are ignored until the fix lands; run them with
-// `cargo test -p langgrasp-core --test properties -- --ignored`.
+// Regression tests for bugs the fuzzers found in core code (both fixed).
 
 /// fuzz/regressions/graspnet_row/half_turn_decoded_wrong.bin: a proper
 /// rotation by 180° decodes to a different rotation, because
 /// `Grasp::from_graspnet` re-orthonormalises with `Rotation3::from_matrix_eps`
 /// started at the identity (which does not move for a half turn).
 #[test]
-#[ignore = "fails until grasp.rs `from_graspnet` stops starting from_matrix_eps at the identity"]
 fn regression_graspnet_half_turns_round_trip() {
     // Exact half turns (quaternion w = 0): the matrix is symmetric.
     for (x, y, z) in [
@@ -442,7 +439,6 @@ fn regression_graspnet_half_turns_round_trip() {
 /// `fx = 6.8e89` pass validation, but `deproject` / `project` compute in
 /// f32, where that focal length is infinite, so every projection is NaN.
 #[test]
-#[ignore = "fails until camera.rs `CameraIntrinsics::validate` refuses values that overflow f32"]
 fn regression_intrinsics_that_overflow_f32_are_refused() {
     let text = std::fs::read(concat!(
         env!("CARGO_MANIFEST_DIR"),
