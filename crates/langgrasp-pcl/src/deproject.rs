@@ -289,7 +289,7 @@ pub fn deproject_in_box(
     let inside = |x: f32, y: f32, z: f32| {
         (x >= lo.x) & (x <= hi.x) & (y >= lo.y) & (y <= hi.y) & (z >= lo.z) & (z <= hi.z)
     };
-    Ok(deproject_spans_where(
+    Ok(deproject_spans_where::<_, true>(
         depth, intrinsics, rgb, range, &runs, target, inside,
     ))
 }
@@ -331,19 +331,19 @@ pub(crate) fn deproject_spans(
     runs: &RunMask,
     target: Option<&Mask>,
 ) -> Deprojected {
-    deproject_spans_where(depth, k, rgb, range, runs, target, |_, _, _| true)
+    deproject_spans_where::<_, false>(depth, k, rgb, range, runs, target, |_, _, _| true)
 }
 
 /// The inner loop with a point filter; inputs already checked.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn deproject_spans_where(
+pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: bool>(
     depth: &DepthImage,
     k: &CameraIntrinsics,
     rgb: Option<&RgbImage>,
     range: DepthRange,
     runs: &RunMask,
     target: Option<&Mask>,
-    keep: impl Fn(f32, f32, f32) -> bool,
+    keep: F,
 ) -> Deprojected {
     let w = k.width as usize;
     let n_max = runs.count();
@@ -386,18 +386,48 @@ pub(crate) fn deproject_spans_where(
     // Monomorphise the span loop on which optional channels are filled, so
     // the per-pixel loop carries no channel tests.
     match (rgb_raw, tmask) {
-        (Some(raw), Some(m)) => {
-            spans_into::<true, true>(&mut out, runs, data, raw, m, &rx, c0, w, lim, k, &keep)
-        }
-        (Some(raw), None) => {
-            spans_into::<true, false>(&mut out, runs, data, raw, &[], &rx, c0, w, lim, k, &keep)
-        }
-        (None, Some(m)) => {
-            spans_into::<false, true>(&mut out, runs, data, &[], m, &rx, c0, w, lim, k, &keep)
-        }
-        (None, None) => {
-            spans_into::<false, false>(&mut out, runs, data, &[], &[], &rx, c0, w, lim, k, &keep)
-        }
+        (Some(raw), Some(m)) => spans_into::<true, true, FILTER>(
+            &mut out, runs, data, raw, m, &rx, c0, w, lim, k, &keep,
+        ),
+        (Some(raw), None) => spans_into::<true, false, FILTER>(
+            &mut out,
+            runs,
+            data,
+            raw,
+            &[],
+            &rx,
+            c0,
+            w,
+            lim,
+            k,
+            &keep,
+        ),
+        (None, Some(m)) => spans_into::<false, true, FILTER>(
+            &mut out,
+            runs,
+            data,
+            &[],
+            m,
+            &rx,
+            c0,
+            w,
+            lim,
+            k,
+            &keep,
+        ),
+        (None, None) => spans_into::<false, false, FILTER>(
+            &mut out,
+            runs,
+            data,
+            &[],
+            &[],
+            &rx,
+            c0,
+            w,
+            lim,
+            k,
+            &keep,
+        ),
     }
     let Sink {
         points,
@@ -438,7 +468,7 @@ struct Limits {
 /// span), and `n` advances only when the pixel is accepted; the channels
 /// are then cut back to the accepted count.
 #[allow(clippy::too_many_arguments)]
-fn spans_into<const COLOR: bool, const TARGET: bool>(
+fn spans_into<const COLOR: bool, const TARGET: bool, const FILTER: bool>(
     out: &mut Sink,
     runs: &RunMask,
     data: &[u16],
@@ -461,56 +491,60 @@ fn spans_into<const COLOR: bool, const TARGET: bool>(
             let drow = &data[first..row + b];
             let rxs = &rx[a - c0..b - c0];
             let base = out.points.len();
-            out.points.resize(base + len, Point3::origin());
-            out.pixels.resize(base + len, 0);
-            let pts = &mut out.points[base..];
-            let pxs = &mut out.pixels[base..];
-            let mut cols: &mut [[u8; 3]] = &mut [];
-            if COLOR && let Some(c) = out.colors.as_mut() {
-                c.resize(base + len, [0; 3]);
-                cols = &mut c[base..];
-            }
-            let rgb = if COLOR {
-                &raw[3 * first..3 * (row + b)]
-            } else {
-                &[]
-            };
-            let mut n = 0usize;
-            let mut u = first as u32;
-            // One pass; channels not filled are zero-length and vanish at
-            // compile time (COLOR is a constant).
-            if COLOR {
-                for ((&d, &rxu), c) in drow.iter().zip(rxs).zip(rgb.chunks_exact(3)) {
-                    let z = f32::from(d) * lim.scale;
-                    let (x, y) = (rxu * z, ry * z);
-                    let ok = d.wrapping_sub(lim.dmin) <= lim.span && keep(x, y, z);
-                    if let (Some(p), Some(q), Some(cc)) =
-                        (pts.get_mut(n), pxs.get_mut(n), cols.get_mut(n))
-                    {
-                        *p = Point3::new(x, y, z);
-                        *q = u;
-                        *cc = [c[0], c[1], c[2]];
+            if FILTER {
+                // Each accepted pixel is written at the output cursor `n` of the
+                // channels' spare capacity (reserved up front for the whole run
+                // mask, `reserve` here is a no-op check), `n` advancing only
+                // when the pixel is accepted: no zero-fill, no per-pixel
+                // capacity test, one predictable branch per channel store.
+                out.points.reserve(len);
+                out.pixels.reserve(len);
+                let pts = &mut out.points.spare_capacity_mut()[..len];
+                let pxs = &mut out.pixels.spare_capacity_mut()[..len];
+                let mut n = 0usize;
+                let mut u = first as u32;
+                if COLOR && let Some(cv) = out.colors.as_mut() {
+                    cv.reserve(len);
+                    let cols = &mut cv.spare_capacity_mut()[..len];
+                    let rgb = &raw[3 * first..3 * (row + b)];
+                    for ((&d, &rxu), c) in drow.iter().zip(rxs).zip(rgb.chunks_exact(3)) {
+                        let z = f32::from(d) * lim.scale;
+                        let (x, y) = (rxu * z, ry * z);
+                        let ok = d.wrapping_sub(lim.dmin) <= lim.span && keep(x, y, z);
+                        if let (Some(p), Some(q), Some(cc)) =
+                            (pts.get_mut(n), pxs.get_mut(n), cols.get_mut(n))
+                        {
+                            p.write(Point3::new(x, y, z));
+                            q.write(u);
+                            cc.write([c[0], c[1], c[2]]);
+                        }
+                        u += 1;
+                        n += usize::from(ok);
                     }
-                    u += 1;
-                    n += usize::from(ok);
+                    // SAFETY: indices `0..n` of the spare capacity were written:
+                    // the cursor only passes an index after a store to it.
+                    unsafe { cv.set_len(base + n) };
+                } else {
+                    for (&d, &rxu) in drow.iter().zip(rxs) {
+                        let z = f32::from(d) * lim.scale;
+                        let (x, y) = (rxu * z, ry * z);
+                        let ok = d.wrapping_sub(lim.dmin) <= lim.span && keep(x, y, z);
+                        if let (Some(p), Some(q)) = (pts.get_mut(n), pxs.get_mut(n)) {
+                            p.write(Point3::new(x, y, z));
+                            q.write(u);
+                        }
+                        u += 1;
+                        n += usize::from(ok);
+                    }
+                }
+                // SAFETY: as above, `0..n` of both channels' spare capacity were
+                // written (`n ≤ len`, the slices' length).
+                unsafe {
+                    out.points.set_len(base + n);
+                    out.pixels.set_len(base + n);
                 }
             } else {
-                for (&d, &rxu) in drow.iter().zip(rxs) {
-                    let z = f32::from(d) * lim.scale;
-                    let (x, y) = (rxu * z, ry * z);
-                    let ok = d.wrapping_sub(lim.dmin) <= lim.span && keep(x, y, z);
-                    if let (Some(p), Some(q)) = (pts.get_mut(n), pxs.get_mut(n)) {
-                        *p = Point3::new(x, y, z);
-                        *q = u;
-                    }
-                    u += 1;
-                    n += usize::from(ok);
-                }
-            }
-            out.points.truncate(base + n);
-            out.pixels.truncate(base + n);
-            if COLOR && let Some(c) = out.colors.as_mut() {
-                c.truncate(base + n);
+                fast_span(out, drow, rxs, raw, first, ry, lim, COLOR);
             }
             if TARGET && let Some(t) = out.target.as_mut() {
                 // The accepted pixels of the span are sorted: each run of the
@@ -525,4 +559,68 @@ fn spans_into<const COLOR: bool, const TARGET: bool>(
             }
         }
     }
+}
+
+/// One span of the unfiltered path: the span is cut into maximal stretches
+/// of accepted depth (a scan of the raw units alone), and each stretch is
+/// deprojected with exact-size `extend`s (no cursor, no per-pixel branch or
+/// capacity test: straight-line, vectorisable stores), its pixel indices
+/// being a plain counting range.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn fast_span(
+    out: &mut Sink,
+    drow: &[u16],
+    rxs: &[f32],
+    raw: &[u8],
+    first: usize,
+    ry: f32,
+    lim: Limits,
+    color: bool,
+) {
+    let mut i = 0usize;
+    while i < drow.len() {
+        let s0 = i + first_where(drow.get(i..).unwrap_or(&[]), lim, true);
+        let s1 = s0 + first_where(drow.get(s0..).unwrap_or(&[]), lim, false);
+        i = s1 + 1;
+        if s0 >= s1 {
+            continue;
+        }
+        let (Some(ds), Some(rs)) = (drow.get(s0..s1), rxs.get(s0..s1)) else {
+            return;
+        };
+        out.points.extend(ds.iter().zip(rs).map(|(&d, &r)| {
+            let z = f32::from(d) * lim.scale;
+            Point3::new(r * z, ry * z, z)
+        }));
+        let p0 = (first + s0) as u32;
+        out.pixels.extend(p0..p0 + (s1 - s0) as u32);
+        if color
+            && let (Some(c), Some(px)) = (
+                out.colors.as_mut(),
+                raw.get(3 * (first + s0)..3 * (first + s1)),
+            )
+        {
+            c.extend(px.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        }
+    }
+}
+
+/// Index of the first raw unit in `d` that is accepted (`accepted = true`)
+/// or rejected (`false`), `d.len()` if none: 16 units at a time by a
+/// branch-free OR-reduction (vector compares), then unit by unit inside the
+/// first block that holds one.
+#[inline(always)]
+fn first_where(d: &[u16], lim: Limits, accepted: bool) -> usize {
+    let hit = |x: u16| (x.wrapping_sub(lim.dmin) <= lim.span) == accepted;
+    let mut off = 0usize;
+    for c in d.chunks_exact(16) {
+        let any = c.iter().fold(0u8, |a, &x| a | u8::from(hit(x)));
+        if any != 0 {
+            break;
+        }
+        off += 16;
+    }
+    let rest = d.get(off..).unwrap_or(&[]);
+    off + rest.iter().position(|&x| hit(x)).unwrap_or(rest.len())
 }

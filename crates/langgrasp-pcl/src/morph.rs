@@ -549,14 +549,20 @@ fn word(c: &[u8]) -> u64 {
     u64::from_le_bytes(b)
 }
 
-/// Whether any byte is non-zero: an OR-reduction in 64-byte blocks
-/// (vectorised), exiting at the first non-empty block.
+/// Whether any byte is non-zero: an OR-reduction over 256-byte blocks
+/// into eight lanes of 64-bit words (compiled to vector ORs with no
+/// per-word branch), exiting at the first non-empty block.
 #[inline]
 fn any_set(row: &[u8]) -> bool {
-    let mut blocks = row.chunks_exact(64);
+    let mut blocks = row.chunks_exact(256);
     for blk in &mut blocks {
-        let acc = blk.chunks_exact(8).fold(0u64, |a, c| a | word(c));
-        if acc != 0 {
+        let mut acc = [0u64; 8];
+        for c in blk.chunks_exact(64) {
+            for (a, w) in acc.iter_mut().zip(c.chunks_exact(8)) {
+                *a |= word(w);
+            }
+        }
+        if acc.iter().fold(0, |x, y| x | y) != 0 {
             return true;
         }
     }

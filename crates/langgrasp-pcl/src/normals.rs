@@ -1,8 +1,9 @@
 //! Surface normals by principal component analysis of local neighbourhoods.
 //!
 //! For a point `p` with neighbours `q_1 … q_m` (the point itself included),
-//! the covariance `C = (1/m) Σ (q_i − q̄)(q_i − q̄)ᵀ` is decomposed with
-//! nalgebra's `SymmetricEigen`; the normal is the eigenvector of the
+//! the covariance `C = (1/m) Σ (q_i − q̄)(q_i − q̄)ᵀ` is decomposed in
+//! closed form (see `smallest_eigenvector`; nalgebra's `SymmetricEigen`
+//! for ill-conditioned cases); the normal is the eigenvector of the
 //! smallest eigenvalue (the direction of least spread). Its sign is chosen
 //! so that it points toward the viewpoint: `n · (viewpoint − p) ≥ 0` (the
 //! camera sits at the origin of the camera frame, so pass
@@ -37,10 +38,11 @@ pub(crate) fn build_tree(points: &[Point3<f32>]) -> Result<Tree, PclError> {
 
 /// Exact k-nearest-neighbour search tuned for dense surface clouds.
 ///
-/// kiddo's `nearest_n` keeps a sorted/heap result set per query, which
-/// dominates the cost at k ≈ 20–30. Here each query is a push-only radius
-/// search (`within_unsorted`) with a radius `r` that usually holds at least
-/// `k` points, followed by a partial selection (`select_nth_unstable`). If
+/// kiddo's `nearest_n` / `nearest_n_within` keep a heap per query, which
+/// measured slower here at k ≈ 20–30. Each query is instead a push-only
+/// radius search (`within_unsorted`) with a radius `r` that usually holds
+/// at least `k` points, followed by a partial selection
+/// (`select_nth_unstable`, no sort) into the caller's reused buffer. If
 /// fewer than `k` points come back the radius doubles and the query is
 /// repeated, so the result is always the exact `k` nearest (or every point
 /// of a cloud smaller than `k`). The starting radius is 1.25 × the median
@@ -76,24 +78,60 @@ impl<'a> Knn<'a> {
 
     /// The `k` nearest neighbours of `q` (the point itself included when it
     /// is in the cloud) as `(squared distance, index)`, unordered.
+    #[cfg(test)]
     pub(crate) fn query(&self, q: &[f32; 3], k: usize) -> Vec<(f32, u32)> {
+        let mut out = Vec::new();
+        self.query_within_into(q, f32::INFINITY, k, &mut out);
+        out
+    }
+
+    /// The at most `k` nearest neighbours of `q` with squared distance
+    /// `≤ r2` (Open3D's hybrid search; `r2 = ∞` for plain kNN), written to
+    /// `out` (cleared first) as `(squared distance, index)`, unordered.
+    pub(crate) fn query_within_into(
+        &self,
+        q: &[f32; 3],
+        r2: f32,
+        k: usize,
+        out: &mut Vec<(f32, u32)>,
+    ) {
+        out.clear();
         let k = k.min(self.n);
+        if k == 0 {
+            return;
+        }
+        let fill = |out: &mut Vec<(f32, u32)>, rr: f32| {
+            out.clear();
+            out.extend(
+                self.tree
+                    .within_unsorted::<SquaredEuclidean>(q, rr)
+                    .into_iter()
+                    .map(|nb| (nb.distance, nb.item)),
+            );
+        };
+        let cut = |out: &mut Vec<(f32, u32)>| {
+            if out.len() > k {
+                out.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+                out.truncate(k);
+            }
+        };
+        if r2 <= self.r0 * self.r0 {
+            // The radius is the tighter bound: one radius search, cut to k.
+            fill(out, r2);
+            cut(out);
+            return;
+        }
         let mut r = self.r0;
         loop {
-            let mut found: Vec<(f32, u32)> = self
-                .tree
-                .within_unsorted::<SquaredEuclidean>(q, r * r)
-                .into_iter()
-                .map(|nb| (nb.distance, nb.item))
-                .collect();
-            if found.len() >= k || !r.is_finite() {
-                if found.len() > k && k > 0 {
-                    found.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
-                    found.truncate(k);
-                }
-                return found;
+            fill(out, r * r);
+            if out.len() >= k || !r.is_finite() {
+                cut(out);
+                break;
             }
             r *= 2.0;
+        }
+        if r2.is_finite() {
+            out.retain(|&(d, _)| d <= r2);
         }
     }
 }
@@ -185,83 +223,129 @@ fn estimate(
     }
     let tree = build_tree(&cloud.points)?;
     let points = &cloud.points;
-    let k = match search {
-        Search::Knn(k) => k,
-        Search::Hybrid { max_nn, .. } => max_nn,
+    let (r2, k) = match search {
+        Search::Knn(k) => (f32::INFINITY, k),
+        // Open3D's hybrid search: the `max_nn` nearest within the radius.
+        Search::Hybrid { r2, max_nn } => (r2, max_nn),
     };
-    let knn = Some((Knn::new(&tree, points, k), k.get()));
-    let neighbours = |q: &[f32; 3]| -> Vec<u32> {
-        let found = match (search, &knn) {
-            // Open3D's hybrid search, two exact ways: when `max_nn`
-            // neighbours usually lie inside the radius (dense clouds), the
-            // `max_nn` nearest cut to the radius; otherwise a push-only
-            // radius search cut to the `max_nn` nearest.
-            (Search::Hybrid { r2, .. }, Some((knn, k))) if knn.r0 * knn.r0 < r2 => {
-                let mut found = knn.query(q, *k);
-                found.retain(|&(d, _)| d <= r2);
-                found
-            }
-            (Search::Hybrid { r2, max_nn }, _) => {
-                let max_nn = max_nn.get();
-                let mut found: Vec<(f32, u32)> = tree
-                    .within_unsorted::<SquaredEuclidean>(q, r2)
-                    .into_iter()
-                    .map(|nb| (nb.distance, nb.item))
-                    .collect();
-                if found.len() > max_nn {
-                    found.select_nth_unstable_by(max_nn - 1, |a, b| a.0.total_cmp(&b.0));
-                    found.truncate(max_nn);
-                }
-                found
-            }
-            (Search::Knn(_), Some((knn, k))) => knn.query(q, *k),
-            (Search::Knn(_), None) => Vec::new(),
-        };
-        found.into_iter().map(|(_, i)| i).collect()
-    };
+    let knn = Knn::new(&tree, points, k);
     let normals: Vec<Vector3<f32>> = points
         .par_iter()
         .with_min_len(256)
-        .map(|p| {
-            let idx = neighbours(&[p.x, p.y, p.z]);
-            let n = pca_normal(points, &idx, p).unwrap_or_else(|| fallback(p, &viewpoint));
-            orient(n, p, &viewpoint)
-        })
+        .map_init(
+            || Vec::with_capacity(k.get()),
+            |found, p| {
+                knn.query_within_into(&[p.x, p.y, p.z], r2, k.get(), found);
+                let n = pca_normal_of(points, found.iter().map(|&(_, i)| i), p)
+                    .unwrap_or_else(|| fallback(p, &viewpoint));
+                orient(n, p, &viewpoint)
+            },
+        )
         .collect();
     cloud.normals = Some(normals);
     Ok(())
 }
 
-/// The smallest-eigenvalue eigenvector of the neighbourhood covariance, or
-/// `None` when it is degenerate.
-pub(crate) fn pca_normal(
+/// The smallest-eigenvalue eigenvector of the covariance of the points
+/// `idx` (see the module docs), or `None` when it is degenerate (fewer than
+/// 3 points, all at one place, or non-finite).
+///
+/// The 3 × 3 covariance is accumulated relative to `origin` (small numbers,
+/// no cancellation) and solved in closed form by [`smallest_eigenvector`].
+pub(crate) fn pca_normal_of(
     points: &[Point3<f32>],
-    idx: &[u32],
+    idx: impl Iterator<Item = u32>,
     origin: &Point3<f32>,
 ) -> Option<Vector3<f32>> {
-    if idx.len() < 3 {
-        return None;
-    }
-    // Work relative to the query point: small numbers, no cancellation.
-    let mut sum = Vector3::<f32>::zeros();
-    let mut outer = Matrix3::<f32>::zeros();
-    for &i in idx {
+    // Sums of d and of the six distinct entries of d dᵀ.
+    let (mut s, mut o, mut m) = ([0f32; 3], [0f32; 6], 0u32);
+    for i in idx {
         let d = points.get(i as usize)? - origin;
-        sum += d;
-        outer += d * d.transpose();
+        s[0] += d.x;
+        s[1] += d.y;
+        s[2] += d.z;
+        o[0] += d.x * d.x;
+        o[1] += d.x * d.y;
+        o[2] += d.x * d.z;
+        o[3] += d.y * d.y;
+        o[4] += d.y * d.z;
+        o[5] += d.z * d.z;
+        m += 1;
     }
-    let m = idx.len() as f32;
-    let mean = sum / m;
-    let cov = outer / m - mean * mean.transpose();
-    if !(cov.iter().all(|c| c.is_finite()) && cov.trace() > 0.0) {
+    if m < 3 {
         return None;
     }
-    let eig = SymmetricEigen::new(cov);
+    let inv = 1.0 / f64::from(m);
+    let mean = s.map(|v| f64::from(v) * inv);
+    let e = |k: usize, a: usize, b: usize| f64::from(o[k]) * inv - mean[a] * mean[b];
+    let cov = [
+        e(0, 0, 0),
+        e(1, 0, 1),
+        e(2, 0, 2),
+        e(3, 1, 1),
+        e(4, 1, 2),
+        e(5, 2, 2),
+    ];
+    if !(cov.iter().all(|c| c.is_finite()) && cov[0] + cov[3] + cov[5] > 0.0) {
+        return None;
+    }
+    let n = smallest_eigenvector(cov)?;
+    Some(Vector3::new(n.x as f32, n.y as f32, n.z as f32))
+}
+
+/// The unit eigenvector of the smallest eigenvalue of the symmetric matrix
+/// `[[a, b, c], [b, d, e], [c, e, f]]` given as `[a, b, c, d, e, f]`.
+///
+/// Closed form (Smith 1961): with `q = tr(A)/3`, `p = sqrt(tr((A − qI)²)/6)`
+/// and `r = det((A − qI)/p)/2`, the eigenvalues are
+/// `q + 2p·cos(acos(r)/3 + 2πj/3)`, `j = 0, 1, 2`; the smallest is `j = 1`.
+/// Its eigenvector spans the null space of `A − λ_min·I`: the longest of the
+/// cross products of that matrix's rows. When the two smallest eigenvalues
+/// are too close for that to be well conditioned (a neighbourhood spread
+/// along a line, or isotropic), nalgebra's iterative `SymmetricEigen` decides
+/// instead. `None` for a non-finite or zero matrix.
+pub(crate) fn smallest_eigenvector(m: [f64; 6]) -> Option<Vector3<f64>> {
+    let scale = m.iter().fold(0f64, |a, v| a.max(v.abs()));
+    if !(m.iter().all(|v| v.is_finite()) && scale.is_finite() && scale > 0.0) {
+        return None;
+    }
+    let [a, b, c, d, e, f] = m.map(|v| v / scale);
+    let q = (a + d + f) / 3.0;
+    let off = b * b + c * c + e * e;
+    let (aq, dq, fq) = (a - q, d - q, f - q);
+    let p = ((aq * aq + dq * dq + fq * fq + 2.0 * off) / 6.0).sqrt();
+    if p > 1e-12 {
+        let det = aq * (dq * fq - e * e) - b * (b * fq - e * c) + c * (b * e - dq * c);
+        let r = (det / (2.0 * p * p * p)).clamp(-1.0, 1.0);
+        let phi = r.acos() / 3.0;
+        let l_max = q + 2.0 * p * phi.cos();
+        let l_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+        let l_mid = 3.0 * q - l_max - l_min;
+        let r0 = Vector3::new(a - l_min, b, c);
+        let r1 = Vector3::new(b, d - l_min, e);
+        let r2 = Vector3::new(c, e, f - l_min);
+        let cands = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+        let (best, len2) =
+            cands
+                .iter()
+                .map(|v| (v, v.norm_squared()))
+                .fold(
+                    (&cands[0], -1.0),
+                    |acc, x| if x.1 > acc.1 { x } else { acc },
+                );
+        // |cross| ≈ (λ_max − λ_min)(λ_mid − λ_min) for a simple λ_min.
+        let gap = (l_max - l_min) * (l_mid - l_min);
+        if gap > 1e-9 * (l_max - l_min) * (l_max - l_min) && len2.is_finite() && len2 > 0.0 {
+            return Some(best / len2.sqrt());
+        }
+    }
+    let mat = Matrix3::new(a, b, c, b, d, e, c, e, f);
+    let eig = SymmetricEigen::new(mat);
     let (imin, _) = eig
         .eigenvalues
         .iter()
         .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
+        .min_by(|x, y| x.1.total_cmp(y.1))?;
     let n = eig.eigenvectors.column(imin).into_owned();
     let len = n.norm();
     (len.is_finite() && len > 0.0).then(|| n / len)
@@ -330,5 +414,64 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The closed-form solver agrees with nalgebra's iterative one on random
+    /// symmetric matrices, including nearly planar and nearly linear spreads.
+    #[test]
+    fn closed_form_eigenvector_matches_nalgebra() {
+        let mut s = 987654321u64;
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..3000 {
+            // A = R diag(l) Rᵀ with a random rotation and spread.
+            let axis = Vector3::new(next(), next(), next());
+            let rot = nalgebra::Rotation3::new(axis * 6.0);
+            let l = match case % 3 {
+                0 => [1.0, 0.5 + next(), 1e-6 * (next() + 0.5)],
+                1 => [1.0, 1e-3 * (next() + 0.5), 1e-7 * (next() + 0.5)],
+                _ => [next() + 0.5, next() + 0.5, next() + 0.5],
+            };
+            let a =
+                rot.matrix() * Matrix3::from_diagonal(&Vector3::from(l)) * rot.matrix().transpose();
+            let m = [
+                a[(0, 0)],
+                a[(0, 1)],
+                a[(0, 2)],
+                a[(1, 1)],
+                a[(1, 2)],
+                a[(2, 2)],
+            ];
+            let got = smallest_eigenvector(m).unwrap();
+            assert!((got.norm() - 1.0).abs() < 1e-9);
+            let imin = (0..3).min_by(|&i, &j| l[i].total_cmp(&l[j])).unwrap();
+            let want = rot.matrix().column(imin).into_owned();
+            // Compare the residual ‖A n − λ n‖, robust to sign and to the
+            // eigenvalues' conditioning.
+            let resid = (a * got - got * l[imin]).norm();
+            let scale = l.iter().fold(0f64, |x, y| x.max(*y));
+            let sorted = {
+                let mut t = l;
+                t.sort_by(f64::total_cmp);
+                t
+            };
+            let sep = (sorted[1] - sorted[0]) / scale;
+            assert!(resid <= 1e-9 * scale, "case {case}: residual {resid}");
+            if sep > 1e-3 {
+                assert!(
+                    got.dot(&want).abs() > 1.0 - 1e-6,
+                    "case {case}: {got} vs {want}"
+                );
+            }
+        }
+        assert!(smallest_eigenvector([0.0; 6]).is_none());
+        assert!(smallest_eigenvector([f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());
+        // Isotropic: any unit vector is right.
+        let iso = smallest_eigenvector([2.0, 0.0, 0.0, 2.0, 0.0, 2.0]).unwrap();
+        assert!((iso.norm() - 1.0).abs() < 1e-12);
     }
 }

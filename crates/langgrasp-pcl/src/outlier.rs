@@ -50,11 +50,14 @@ pub fn remove_statistical_outliers(
         .points
         .par_iter()
         .with_min_len(256)
-        .map(|p| {
-            let nn = knn.query(&[p.x, p.y, p.z], k.get());
-            let s: f64 = nn.iter().map(|n| f64::from(n.0).sqrt()).sum();
-            s / nn.len().max(1) as f64
-        })
+        .map_init(
+            || Vec::with_capacity(k.get()),
+            |nn, p| {
+                knn.query_within_into(&[p.x, p.y, p.z], f32::INFINITY, k.get(), nn);
+                let s: f32 = nn.iter().map(|n| n.0.sqrt()).sum();
+                f64::from(s) / nn.len().max(1) as f64
+            },
+        )
         .collect();
     let n = mean_dist.len() as f64;
     let mu = mean_dist.iter().sum::<f64>() / n;

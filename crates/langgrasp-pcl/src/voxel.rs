@@ -21,9 +21,12 @@ const MAX_AXIS_CELLS: f64 = (1u64 << 40) as f64;
 /// Voxels come out in the order of their first point, so the result is
 /// deterministic.
 ///
-/// Cost: O(n). When the grid spanned by the cloud has at most
-/// `max(8 n, 2²⁰)` cells, occupied cells are found through a dense index
-/// array; otherwise through a hash map.
+/// Cost: O(n), one pass over the points to assign voxels and accumulate
+/// centroids, no per-point allocation. When the grid spanned by the cloud
+/// has at most `2 n + 4096` cells, occupied cells are found through a dense
+/// index array; otherwise through an open-addressing table keyed on the
+/// packed cell index `(z · ny + y) · nx + x` (a `u64`), or, for grids of
+/// more than 2⁶⁴ cells, a hash map on the three coordinates.
 ///
 /// # Errors
 /// [`PclError::InvalidParameter`] when `voxel_m` is not finite and positive
@@ -67,46 +70,61 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud, 
         ]
     };
 
-    // slot[i] = output voxel of point i, assigned in first-occurrence order.
+    // slot_of[i] = output voxel of point i, assigned in first-occurrence
+    // order; the centroid sums are accumulated in the same pass.
     let n = cloud.len();
     let mut slot_of = Vec::with_capacity(n);
-    let mut n_voxels: u32 = 0;
+    let mut sum: Vec<[f64; 3]> = Vec::new();
+    let mut count: Vec<u32> = Vec::new();
+    let mut add = |p: &Point3<f32>, s: u32, slot_of: &mut Vec<u32>| {
+        let s_us = s as usize;
+        if s_us == sum.len() {
+            sum.push([0.0; 3]);
+            count.push(0);
+        }
+        if let (Some(a), Some(c)) = (sum.get_mut(s_us), count.get_mut(s_us)) {
+            a[0] += f64::from(p.x);
+            a[1] += f64::from(p.y);
+            a[2] += f64::from(p.z);
+            *c += 1;
+        }
+        slot_of.push(s);
+    };
     let total = dims[0] * dims[1] * dims[2];
-    let dense_limit = (8.0 * n as f64).max((1u64 << 20) as f64);
-    if total <= dense_limit {
-        let (dx, dy) = (dims[0] as u64, dims[1] as u64);
+    let (dx, dy) = (dims[0] as u64, dims[1] as u64);
+    if total <= (2 * n) as f64 + 4096.0 {
+        // Dense: one u32 per cell of the grid (at most ~8 bytes per point).
         let mut grid = vec![u32::MAX; total as usize];
+        let mut next = 0u32;
         for p in &cloud.points {
             let [x, y, z] = coord(p);
-            let cell = &mut grid[((z * dy + y) * dx + x) as usize];
+            let Some(cell) = grid.get_mut(((z * dy + y) * dx + x) as usize) else {
+                continue;
+            };
             if *cell == u32::MAX {
-                *cell = n_voxels;
-                n_voxels += 1;
+                *cell = next;
+                next += 1;
             }
-            slot_of.push(*cell);
+            add(p, *cell, &mut slot_of);
+        }
+    } else if total < 1.8e19 {
+        // Sparse: the packed cell index `(z·dy + y)·dx + x` (fits u64) in an
+        // open-addressing table, linear probing, load ≤ 1/2.
+        let mut table = KeyTable::with_capacity(n);
+        for p in &cloud.points {
+            let [x, y, z] = coord(p);
+            let s = table.slot((z * dy + y) * dx + x);
+            add(p, s, &mut slot_of);
         }
     } else {
         let mut map: HashMap<[u64; 3], u32> = HashMap::with_capacity(n / 4 + 1);
         for p in &cloud.points {
-            let next = n_voxels;
+            let next = map.len() as u32;
             let s = *map.entry(coord(p)).or_insert(next);
-            if s == next {
-                n_voxels += 1;
-            }
-            slot_of.push(s);
+            add(p, s, &mut slot_of);
         }
     }
-
-    let m = n_voxels as usize;
-    let mut sum = vec![[0f64; 3]; m];
-    let mut count = vec![0u32; m];
-    for (p, &s) in cloud.points.iter().zip(&slot_of) {
-        let a = &mut sum[s as usize];
-        a[0] += f64::from(p.x);
-        a[1] += f64::from(p.y);
-        a[2] += f64::from(p.z);
-        count[s as usize] += 1;
-    }
+    let m = sum.len();
     let points: Vec<Point3<f32>> = sum
         .iter()
         .zip(&count)
@@ -182,4 +200,89 @@ pub(crate) fn bounds(points: &[Point3<f32>]) -> Option<(Point3<f32>, Point3<f32>
         }
     }
     Some((Point3::from(lo), Point3::from(hi)))
+}
+
+/// An open-addressing map from packed voxel keys to first-occurrence slot
+/// numbers: power-of-two table at most half full, Fibonacci hashing, linear
+/// probing. No allocation after construction.
+struct KeyTable {
+    keys: Vec<u64>,
+    slots: Vec<u32>,
+    shift: u32,
+    len: u32,
+}
+
+impl KeyTable {
+    /// A table for up to `n` distinct keys.
+    fn with_capacity(n: usize) -> Self {
+        let cap = (2 * n).max(16).next_power_of_two();
+        KeyTable {
+            keys: vec![0; cap],
+            slots: vec![u32::MAX; cap],
+            shift: 64 - cap.trailing_zeros(),
+            len: 0,
+        }
+    }
+
+    /// The slot of `key`, assigning the next slot number if it is new.
+    #[inline]
+    fn slot(&mut self, key: u64) -> u32 {
+        let mask = self.keys.len() - 1;
+        let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
+        loop {
+            let (Some(k), Some(s)) = (self.keys.get_mut(i), self.slots.get_mut(i)) else {
+                return u32::MAX;
+            };
+            if *s == u32::MAX {
+                *k = key;
+                *s = self.len;
+                self.len += 1;
+                return *s;
+            }
+            if *k == key {
+                return *s;
+            }
+            i = (i + 1) & mask;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The three slot-assignment paths (dense grid, packed-key table,
+    /// `[u64; 3]` hash map for grids beyond 2⁶⁴ cells) give the same voxels,
+    /// in first-occurrence order, for the same relative layout.
+    #[test]
+    fn all_paths_agree() {
+        // Point pairs 0.1 voxel apart, pairs one voxel apart, spread over a
+        // grid whose total size picks the path.
+        let layout = |far: f32| -> Vec<Point3<f32>> {
+            let mut v = Vec::new();
+            for i in 0..6 {
+                let base = Point3::new(i as f32, (i % 2) as f32, (i % 3) as f32);
+                v.push(base);
+                v.push(base + Vector3::new(0.1, 0.0, 0.0));
+            }
+            v.push(Point3::new(far, far, far));
+            v.push(Point3::new(far, far, far));
+            v
+        };
+        // Voxel 1: far = 10 -> dense; 1e5 -> packed table; 1e7 -> map.
+        let mut results = Vec::new();
+        for far in [10.0f32, 1e5, 1e7] {
+            let c = PointCloud::from_points(layout(far));
+            let d = voxel_downsample(&c, 1.0).unwrap();
+            results.push(d.points);
+        }
+        assert_eq!(results[0].len(), 7);
+        for r in &results[1..] {
+            assert_eq!(r.len(), 7);
+            for (a, b) in r.iter().zip(&results[0]).take(6) {
+                assert!((a - b).norm() < 1e-3, "{a} vs {b}");
+            }
+        }
+        assert!((results[0][0].x - 0.05).abs() < 1e-6);
+    }
 }
