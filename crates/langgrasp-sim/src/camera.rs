@@ -260,6 +260,14 @@ impl SimCamera {
         let mut part = vec![0u16; n];
         let mut rgb = vec![0u8; n * 3];
         let max_t = 20.0f32;
+        let index = crate::raycast::ScreenIndex::new(
+            &geo.all,
+            |p| convert::vec(&rot.inverse_transform_vector(&(convert::na_vec(p - origin)))),
+            origin,
+            (fx, fy, cx, cy),
+            (w, h),
+            max_t,
+        );
         depth_m
             .par_chunks_mut(w)
             .zip(inst.par_chunks_mut(w))
@@ -273,7 +281,7 @@ impl SimCamera {
                     let inv_len = 1.0 / dc.norm();
                     let dw = rot * (dc * inv_len);
                     let ray = Ray::new(origin, convert::vec(&dw));
-                    let hit = crate::raycast::cast_compound(&geo.all, None, &ray, max_t);
+                    let hit = index.cast(&geo.all, u, v, &ray, max_t);
                     let (c, d, i, p) = match hit {
                         Some((sub, toi, normal)) => {
                             let info = geo.pieces.get(sub as usize).copied();
@@ -495,4 +503,76 @@ pub fn save_frame(
         std::fs::write(lp, text).map_err(|e| io_err(lp, e))?;
     }
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SceneSpec;
+    use crate::raycast::{ScreenIndex, cast_compound};
+
+    /// The screen-space index gives, pixel for pixel, the hit of parry's BVH
+    /// cast over all pieces: same hits and distances, and the same piece
+    /// except where two pieces' faces coincide (equal `t`, the BVH's
+    /// traversal order then decides).
+    #[test]
+    fn screen_index_matches_bvh_cast() {
+        for (kind, seed) in [(SceneKind::Table, 42), (SceneKind::Cabinet, 3)] {
+            let world = Arc::new(SimWorld::from_spec(&SceneSpec::new(kind, seed)).expect("scene"));
+            let base = SimCamera::new(world.clone())
+                .with_resolution(320, 180)
+                .expect("resolution");
+            let tilted =
+                look_at(Point3::new(-0.3, 0.5, 0.5), Point3::new(0.3, 0.0, 0.05)).expect("pose");
+            for cam in [
+                base,
+                SimCamera::new(world.clone())
+                    .with_resolution(200, 150)
+                    .expect("resolution")
+                    .with_pose(tilted)
+                    .expect("pose"),
+            ] {
+                let geo = world.geometry();
+                let k = cam.intrinsics();
+                let (w, h) = (k.width as usize, k.height as usize);
+                let rot = cam.camera_to_world().rotation;
+                let origin = convert::vec(&cam.camera_to_world().translation.vector);
+                let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+                let index = ScreenIndex::new(
+                    &geo.all,
+                    |p| convert::vec(&rot.inverse_transform_vector(&convert::na_vec(p - origin))),
+                    origin,
+                    (fx, fy, cx, cy),
+                    (w, h),
+                    20.0,
+                );
+                let (mut hits, mut ties) = (0usize, 0usize);
+                for v in 0..h {
+                    for u in 0..w {
+                        let dc = Vector3::new((u as f32 - cx) / fx, (v as f32 - cy) / fy, 1.0);
+                        let dw = rot * dc.normalize();
+                        let ray = Ray::new(origin, convert::vec(&dw));
+                        let a = cast_compound(&geo.all, None, &ray, 20.0);
+                        let b = index.cast(&geo.all, u, v, &ray, 20.0);
+                        match (a, b) {
+                            (None, None) => {}
+                            (Some((pa, ta, na)), Some((pb, tb, nb))) => {
+                                hits += 1;
+                                assert!((ta - tb).abs() <= 1e-5, "t {ta} vs {tb} at ({u},{v})");
+                                if pa != pb {
+                                    ties += 1;
+                                } else {
+                                    assert!((na - nb).length() < 1e-5, "normal at ({u},{v})");
+                                }
+                            }
+                            _ => panic!("hit mismatch at ({u},{v}): {a:?} vs {b:?}"),
+                        }
+                    }
+                }
+                assert!(hits > w * h / 2, "{hits} hits");
+                // coincident faces of two pieces (equal t): either piece is the hit
+                assert!(ties * 100 <= hits, "{ties} ties of {hits}");
+            }
+        }
+    }
 }
