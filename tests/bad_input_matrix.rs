@@ -1138,9 +1138,82 @@ fn cases() -> Vec<Case> {
     ]
 }
 
+/// The ONNX grasp-network cases (feature `onnx`; the runtime library comes
+/// from `LANGGRASP_ORT_DYLIB`, as scripts/test.sh sets it).
+#[cfg(feature = "onnx")]
+fn onnx_cases() -> Vec<Case> {
+    use langgrasp_grasp::{GraspError, OnnxConfig, OnnxGraspDetector};
+    fn model(name: &str) -> std::path::PathBuf {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("crates/langgrasp-grasp/tests/models")
+            .join(name)
+    }
+    fn runtime() -> Option<std::path::PathBuf> {
+        let p = std::path::PathBuf::from(std::env::var_os("LANGGRASP_ORT_DYLIB")?);
+        p.is_file().then_some(p)
+    }
+    vec![
+        Case {
+            name: "onnx grasp network with a missing runtime library",
+            run: |_| {
+                let r = OnnxGraspDetector::new(OnnxConfig::new(
+                    model("tiny_grasp.onnx"),
+                    "/nonexistent/libonnxruntime.so.1.31.1",
+                ));
+                expect_err!(r, GraspError::Runtime { .. })
+            },
+        },
+        Case {
+            name: "onnx grasp network asked for an input name it does not have",
+            run: |_| {
+                let Some(rt) = runtime() else {
+                    println!(
+                        "NOTICE: LANGGRASP_ORT_DYLIB unset: onnx input-name case not exercised"
+                    );
+                    return Ok(());
+                };
+                let mut c = OnnxConfig::new(model("tiny_grasp.onnx"), rt);
+                c.input_name = Some("no_such_input".into());
+                expect_err!(
+                    OnnxGraspDetector::new(c),
+                    GraspError::Model { .. } | GraspError::Shape { .. }
+                )
+            },
+        },
+        Case {
+            name: "onnx grasp network whose output is not 17 floats per grasp",
+            run: |_| {
+                let Some(rt) = runtime() else {
+                    println!(
+                        "NOTICE: LANGGRASP_ORT_DYLIB unset: onnx output-shape case not exercised"
+                    );
+                    return Ok(());
+                };
+                let r = OnnxGraspDetector::new(OnnxConfig::new(
+                    model("tiny_grasp_bad_output.onnx"),
+                    rt,
+                ))
+                .and_then(|d| {
+                    let pts: Vec<[f32; 3]> = (0..d.num_points())
+                        .map(|i| [i as f32 * 1e-3, 0.0, 0.5])
+                        .collect();
+                    d.infer(&pts).map(|_| ())
+                });
+                expect_err!(r, GraspError::Shape { .. } | GraspError::Model { .. })
+            },
+        },
+    ]
+}
+
+#[cfg(not(feature = "onnx"))]
+fn onnx_cases() -> Vec<Case> {
+    Vec::new()
+}
+
 #[test]
 fn bad_input_matrix() {
-    let cases = cases();
+    let mut cases = cases();
+    cases.extend(onnx_cases());
     let mut names: Vec<_> = cases.iter().map(|c| c.name).collect();
     names.sort_unstable();
     names.dedup();

@@ -33,7 +33,11 @@ fn server(status: &'static str, requests: usize) -> (String, std::thread::JoinHa
                 if let Some(end) = text.find("\r\n\r\n") {
                     let len = text[..end]
                         .lines()
-                        .find_map(|l| l.to_ascii_lowercase().strip_prefix("content-length:").map(|v| v.trim().parse::<usize>().unwrap_or(0)))
+                        .find_map(|l| {
+                            l.to_ascii_lowercase()
+                                .strip_prefix("content-length:")
+                                .map(|v| v.trim().parse::<usize>().unwrap_or(0))
+                        })
                         .unwrap_or(0);
                     if got.len() >= end + 4 + len {
                         break;
@@ -41,9 +45,17 @@ fn server(status: &'static str, requests: usize) -> (String, std::thread::JoinHa
                 }
             }
             let req = String::from_utf8_lossy(&got).to_string();
-            let auth = req.lines().find(|l| l.to_ascii_lowercase().starts_with("authorization")).unwrap_or("").to_string();
+            let auth = req
+                .lines()
+                .find(|l| l.to_ascii_lowercase().starts_with("authorization"))
+                .unwrap_or("")
+                .to_string();
             let body = format!("{{\"error\": {{\"message\": \"bad key: {auth}\"}}}}");
-            let _ = write!(s, "HTTP/1.1 {status}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}", body.len());
+            let _ = write!(
+                s,
+                "HTTP/1.1 {status}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+                body.len()
+            );
             seen.push(req);
         }
         seen
@@ -77,15 +89,29 @@ fn no_output_of_a_run_contains_the_api_key() {
         .unwrap();
     let seen = srv.join().unwrap();
     // The key did go to the endpoint, in the header, so the test is real...
-    assert!(seen.iter().any(|r| r.contains(KEY)), "the request carried no key");
+    assert!(
+        seen.iter().any(|r| r.contains(KEY)),
+        "the request carried no key"
+    );
     // ...and came back in the error body, yet no output repeats it.
-    let mut outputs = vec![String::from_utf8_lossy(&out.stdout).to_string(), String::from_utf8_lossy(&out.stderr).to_string()];
+    let mut outputs = vec![
+        String::from_utf8_lossy(&out.stdout).to_string(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    ];
     if let Ok(t) = std::fs::read_to_string(&json) {
         outputs.push(t);
     }
-    assert!(outputs.iter().any(|o| o.contains("401") || o.to_lowercase().contains("unauthor")), "{outputs:?}");
+    assert!(
+        outputs
+            .iter()
+            .any(|o| o.contains("401") || o.to_lowercase().contains("unauthor")),
+        "{outputs:?}"
+    );
     for o in &outputs {
         assert!(!o.contains(KEY), "the key leaked into an output: {o}");
-        assert!(!o.contains(&KEY[3..20]), "part of the key leaked into an output: {o}");
+        assert!(
+            !o.contains(&KEY[3..20]),
+            "part of the key leaked into an output: {o}"
+        );
     }
 }
