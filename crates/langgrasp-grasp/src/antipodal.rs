@@ -9,7 +9,14 @@
 //!    so target membership survives; normals are estimated on the result
 //!    (`langgrasp_pcl::estimate_normals`, oriented toward the camera) unless
 //!    the region brings its own. The obstacle cloud is the downsampled
-//!    region plus the downsampled context, in a kiddo kd-tree.
+//!    region plus the downsampled context, in a kiddo kd-tree. With
+//!    `support_plane`, the support under the target (table top, shelf
+//!    board) is fitted with RANSAC on the non-target points; its points
+//!    (height below a noise band) are dropped and the plane is an exact
+//!    obstacle instead: every gripper box stays `support_clearance_m`
+//!    above it, so a top-down hand on a low item stops with its
+//!    fingertips just above the table (the math is in the `support`
+//!    module's docs).
 //! 2. **Sample.** `samples` target points are drawn with a ChaCha8 generator
 //!    seeded by `seed` (deterministic). At a sample `p` with normal `n` the
 //!    local frame is `n` and the principal axis `a` of the target points
@@ -37,14 +44,20 @@
 //!    The hand is then re-centred on the content's extent
 //!    `c = (x_min + x_max)/2`, its opening shrunk to
 //!    `w = min(x_max − x_min + 2·width_margin_m, W)`, and the deepening
-//!    repeated (twice).
+//!    repeated (twice). With a support plane `h(q) = n·q + d`, `b` is also
+//!    capped so that the lowest fingertip corner stays at `h ≥ clearance`:
+//!    for `z·n < 0`,
+//!    `b ≤ (h(p) + min((c ∓ (w/2 + t))·x·n) − (h_f/2)|y·n| − clearance)/(−z·n) − L`;
+//!    a grasp so capped needs only `min_support_depth_m` of depth.
 //! 5. **Filter.** At least `min_points` content points, fingertips at least
 //!    `min_depth_m` past the first contact, no jaw whose contact normals all
 //!    face the other jaw (`max_inner_cos`: that finger would be inside the
 //!    object, behind the visible surface), a share of at least
-//!    `min_target_fraction` of the content (and both outermost contacts) on
-//!    the target, approach not from below (`max_approach_up_deg`) nor from
-//!    the far side of the camera (`max_camera_angle_deg`).
+//!    `min_target_fraction` of the content on the target, the target
+//!    reaching within `contact_band_m / 2` of both outermost contacts (mask
+//!    edges are where segmentation and dilation mislabel points), approach not from below (`max_approach_up_deg`) nor from
+//!    the far side of the camera (`max_camera_angle_deg`), an antipodal
+//!    term (step 6) of at least `min_antipodal`.
 //! 6. **Score** (each term in `[0, 1]`, weighted by [`ScoreWeights`]):
 //!    - antipodal: at each jaw, the content points within `contact_band_m`
 //!      of the outermost contact whose normals face sideways
@@ -71,6 +84,7 @@ use crate::collision::{CollisionChecker, Tree, build_tree};
 use crate::error::GraspError;
 use crate::post::{Finish, finish};
 use crate::select::TaskConfig;
+use crate::support::Support;
 use kiddo::SquaredEuclidean;
 use langgrasp_core::{Error, Grasp, GraspDetector, GraspIntent, Gripper, Localization, PointCloud};
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
@@ -96,10 +110,10 @@ pub struct ScoreWeights {
 impl Default for ScoreWeights {
     fn default() -> Self {
         ScoreWeights {
-            antipodal: 0.4,
+            antipodal: 0.6,
             centring: 0.1,
-            support: 0.2,
-            approach: 0.3,
+            support: 0.1,
+            approach: 0.2,
         }
     }
 }
@@ -132,6 +146,18 @@ pub struct AntipodalConfig {
     pub width_margin_m: f32,
     /// Approach path swept back from the palm, metres.
     pub approach_sweep_m: f32,
+    /// Fit a support plane (table, shelf) under the target and treat it
+    /// analytically (step 1 of the module docs).
+    pub support_plane: bool,
+    /// Least and most height band above the support plane whose points are
+    /// the support itself (the band is `3σ̂` of the plane's residuals,
+    /// clamped to these), metres.
+    pub support_band_m: (f32, f32),
+    /// Least height of every gripper box above the support plane, metres.
+    pub support_clearance_m: f32,
+    /// Least depth past the first contact when the support plane stops
+    /// the fingertips (low items lying on it), metres.
+    pub min_support_depth_m: f32,
     /// Fewest (downsampled) points between the fingers.
     pub min_points: usize,
     /// Least distance the fingertips must reach past the first contact, metres.
@@ -140,6 +166,10 @@ pub struct AntipodalConfig {
     pub min_target_fraction: f32,
     /// Width of the contact band at each jaw for the antipodal test, metres.
     pub contact_band_m: f32,
+    /// Least antipodal term (score step 6) of a kept candidate: below it
+    /// the contact normals are mostly outside the friction cone and the
+    /// item would slip.
+    pub min_antipodal: f32,
     /// A jaw is refused when every contact normal in its band points toward
     /// the other jaw with a cosine above this (the finger would be inside
     /// the object, behind the surface the camera sees).
@@ -177,11 +207,16 @@ impl Default for AntipodalConfig {
             friction_coef: 0.4,
             clearance_m: 0.0015,
             width_margin_m: 0.007,
-            approach_sweep_m: 0.07,
+            approach_sweep_m: 0.105,
+            support_plane: true,
+            support_band_m: (0.005, 0.008),
+            support_clearance_m: 0.002,
+            min_support_depth_m: 0.004,
             min_points: 8,
             min_depth_m: 0.01,
-            min_target_fraction: 0.95,
+            min_target_fraction: 0.5,
             contact_band_m: 0.006,
+            min_antipodal: 0.0,
             max_inner_cos: 0.3,
             max_approach_up_deg: 20.0,
             max_camera_angle_deg: 100.0,
@@ -233,6 +268,15 @@ impl AntipodalConfig {
         nonneg("width_margin_m", self.width_margin_m)?;
         nonneg("approach_sweep_m", self.approach_sweep_m)?;
         nonneg("min_depth_m", self.min_depth_m)?;
+        nonneg("support_clearance_m", self.support_clearance_m)?;
+        nonneg("min_support_depth_m", self.min_support_depth_m)?;
+        let (b0, b1) = self.support_band_m;
+        if !(b0.is_finite() && b1.is_finite() && b0 >= 0.0 && b0 <= b1) {
+            return Err(GraspError::config(
+                "support_band_m",
+                format!("({b0}, {b1}) must be finite with 0 ≤ least ≤ most"),
+            ));
+        }
         nonneg("nms_distance_m", self.nms_distance_m)?;
         if self.width_margin_m <= self.clearance_m {
             return Err(GraspError::config(
@@ -263,6 +307,7 @@ impl AntipodalConfig {
         for (name, v) in [
             ("max_inner_cos", self.max_inner_cos),
             ("min_target_fraction", self.min_target_fraction),
+            ("min_antipodal", self.min_antipodal),
             ("gravity_share", self.gravity_share),
         ] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -362,8 +407,15 @@ impl AntipodalGraspDetector {
         let mut cands = prep.candidates(cfg, &intent);
         // best first; ties keep the deterministic generation order
         cands.sort_by(|a, b| b.quality.total_cmp(&a.quality));
+        let free: Vec<Point3<f32>> = prep
+            .obstacles
+            .iter()
+            .zip(&prep.on_support)
+            .filter(|(_, s)| !**s)
+            .map(|(p, _)| *p)
+            .collect();
         let checker = CollisionChecker::new(
-            prep.obstacles.clone(),
+            free,
             cfg.gripper,
             cfg.approach_sweep_m,
             cfg.clearance_m * 0.5,
@@ -375,6 +427,7 @@ impl AntipodalGraspDetector {
             nms_angle_rad: cfg.nms_angle_deg.to_radians(),
             max_grasps: cfg.max_grasps,
             task: &cfg.task,
+            support: prep.support,
         };
         Ok(finish(cands, &fin, &checker, loc, &intent))
     }
@@ -402,6 +455,9 @@ struct Prepared {
     n_target: usize,
     /// `work` followed by the downsampled context (when there is one).
     obstacles: Vec<Point3<f32>>,
+    /// Per obstacle: part of the support surface (ignored as a point).
+    on_support: Vec<bool>,
+    support: Option<Support>,
     tree: Tree,
     target_tree: Tree,
 }
@@ -472,6 +528,22 @@ impl Prepared {
         if obstacles.len() > u32::MAX as usize {
             return Err(GraspError::input("context", "more than u32::MAX points"));
         }
+        let support = if cfg.support_plane {
+            Support::fit(
+                &obstacles[n_target..],
+                &obstacles[..n_target],
+                &intent.up,
+                cfg.support_band_m.0,
+                cfg.support_band_m.1,
+                cfg.support_clearance_m,
+            )
+        } else {
+            None
+        };
+        let on_support: Vec<bool> = match &support {
+            Some(s) => obstacles.iter().map(|p| s.is_support(p)).collect(),
+            None => vec![false; obstacles.len()],
+        };
         let tree = build_tree(&obstacles);
         let target_tree = build_tree(&work.points[..n_target]);
         Ok(Some(Prepared {
@@ -479,6 +551,8 @@ impl Prepared {
             normals,
             n_target,
             obstacles,
+            on_support,
+            support,
             tree,
             target_tree,
         }))
@@ -523,6 +597,9 @@ impl Prepared {
 
     fn at_sample(&self, s: &SampleCtx<'_>, i: usize) -> Vec<Candidate> {
         let cfg = s.cfg;
+        if self.on_support[i] {
+            return Vec::new();
+        }
         let p = self.work[i];
         let n = self.normals[i];
         let Some(n) = n.try_normalize(1e-6) else {
@@ -556,6 +633,7 @@ impl Prepared {
             .tree
             .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], s.r_near2)
             .iter()
+            .filter(|q| !self.on_support[q.item as usize])
             .map(|q| (self.obstacles[q.item as usize] - p, q.item))
             .collect();
         let ray = (p - s.intent.camera_position)
@@ -642,6 +720,18 @@ impl Prepared {
         let mut c = 0.0f32;
         let mut w = g.max_opening_m;
         let mut b = 0.0f32;
+        let mut capped = false;
+        let fw = g.finger_width_m * 0.5;
+        let y = z.cross(&x);
+        let (hp, xn, yn, zn) = match &self.support {
+            Some(sp) => (
+                sp.height(&p),
+                x.dot(&sp.normal),
+                y.dot(&sp.normal),
+                z.dot(&sp.normal),
+            ),
+            None => (0.0, 0.0, 0.0, 0.0),
+        };
         for iter in 0..3 {
             // deepest collision-free palm position
             let half = w * 0.5;
@@ -656,7 +746,25 @@ impl Prepared {
                 }
             }
             b = lim - 1e-4;
-            if b + l < cfg.min_depth_m || !b.is_finite() {
+            capped = false;
+            if let Some(sp) = &self.support {
+                // the fingertips' lowest corner stays `clearance` above the plane
+                let half_x = half + t;
+                let min_x = ((c - half_x) * xn).min((c + half_x) * xn);
+                if zn < -1e-3 {
+                    let b_max = (hp + min_x - fw * yn.abs() - sp.clearance_m) / -zn - l - 1e-4;
+                    if b_max < b {
+                        b = b_max;
+                        capped = true;
+                    }
+                }
+            }
+            let need = if capped {
+                cfg.min_support_depth_m
+            } else {
+                cfg.min_depth_m
+            };
+            if b + l < need || !b.is_finite() {
                 return None;
             }
             // content extent
@@ -687,8 +795,11 @@ impl Prepared {
         let half = w * 0.5;
         let (mut cnt, mut tcnt) = (0usize, 0usize);
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        let (mut lo_t, mut hi_t) = (false, false);
+        let (mut tlo, mut thi) = (f32::INFINITY, f32::NEG_INFINITY);
         let (mut zmin, mut xsum) = (f32::INFINITY, 0.0f32);
+        // the jaws must meet the target: the outermost content on each side
+        // is on the target or within half a contact band of it (mask edges are
+        // where segmentation and dilation mislabel points)
         for q in slab {
             if q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l {
                 cnt += 1;
@@ -696,16 +807,20 @@ impl Prepared {
                 tcnt += usize::from(tgt);
                 if q.x < lo {
                     lo = q.x;
-                    lo_t = tgt;
                 }
                 if q.x > hi {
                     hi = q.x;
-                    hi_t = tgt;
+                }
+                if tgt {
+                    tlo = tlo.min(q.x);
+                    thi = thi.max(q.x);
                 }
                 zmin = zmin.min(q.z);
                 xsum += q.x;
             }
         }
+        let lo_t = tlo - lo <= 0.5 * cfg.contact_band_m;
+        let hi_t = hi - thi <= 0.5 * cfg.contact_band_m;
         if cnt < cfg.min_points
             || !(lo_t && hi_t)
             || (tcnt as f32) < cfg.min_target_fraction * cnt as f32
@@ -714,8 +829,25 @@ impl Prepared {
         }
         let tip = b + l;
         let depth = tip - zmin;
-        if depth < cfg.min_depth_m {
+        let need = if capped {
+            cfg.min_support_depth_m
+        } else {
+            cfg.min_depth_m
+        };
+        if depth < need {
             return None;
+        }
+        if let Some(sp) = &self.support
+            && zn >= -1e-3
+        {
+            // approach level or rising: the swept palm's back is lowest
+            let half_x = half + t;
+            let min_x = ((c - half_x) * xn).min((c + half_x) * xn);
+            let z_back = b - g.palm_depth_m - cfg.approach_sweep_m;
+            let low = hp + min_x - fw * yn.abs() + (z_back * zn).min((b + l) * zn);
+            if low < sp.clearance_m {
+                return None;
+            }
         }
         // antipodal quality at both jaws
         let fric = cfg.friction_coef.atan();
@@ -757,6 +889,9 @@ impl Prepared {
         }
         let mean = |s: f32, n: usize| if n == 0 { 0.0 } else { s / n as f32 };
         let antipodal = 0.5 * (mean(ql, nl) + mean(qr, nr));
+        if antipodal < cfg.min_antipodal {
+            return None;
+        }
         let centring = (1.0 - ((xsum / cnt as f32) - c).abs() / half.max(1e-6)).clamp(0.0, 1.0);
         let support = 0.5 * (cnt as f32 / (3.0 * cfg.min_points as f32)).min(1.0)
             + 0.5 * (depth / (l - m)).min(1.0);

@@ -23,6 +23,7 @@ pub mod npy;
 pub mod onnx;
 mod post;
 pub mod select;
+mod support;
 
 pub use antipodal::{AntipodalConfig, AntipodalGraspDetector, ScoreWeights};
 pub use collision::{CollisionChecker, collides_linear, collision_boxes};

@@ -500,6 +500,7 @@ impl OnnxGraspDetector {
             nms_angle_rad: cfg.nms_angle_deg.to_radians(),
             max_grasps: cfg.max_grasps,
             task: &cfg.task,
+            support: None,
         };
         Ok(finish(cands, &fin, &checker, loc, &intent))
     }

@@ -417,3 +417,95 @@ fn given_normals_are_used() {
     assert!(!good.is_empty());
     assert!(bad.first().is_none_or(|b| b.score < good[0].score - 0.1));
 }
+
+/// A 1 cm pen lying on a table whose points carry ±2.5 mm of depth noise,
+/// inside a dilated region that holds table points too: the support plane
+/// lets the fingertips stop just above the table (a point-only test finds
+/// no depth there), and no part of the swept gripper goes below it.
+#[test]
+fn thin_item_on_a_noisy_table_is_grasped_above_the_table() {
+    let dir = Vector3::new(1.0, 0.3, 0.0).normalize();
+    let c = Point3::new(0.0, 0.0, 0.005);
+    let pen = cylinder_surface(c, dir, 0.005, 0.14, 0.0015);
+    let mut table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.003);
+    // deterministic pseudo-noise in [−2.5, 2.5] mm
+    for (i, p) in table.points.iter_mut().enumerate() {
+        p.z += 0.0025
+            * ((i as f32 * 12.9898).sin() * 43_758.547)
+                .rem_euclid(1.0)
+                .mul_add(2.0, -1.0);
+    }
+    // the region: the pen (target) and the table points within 3 cm of it
+    let near: Vec<Point3<f32>> = table
+        .points
+        .iter()
+        .copied()
+        .filter(|p| (p - c).cross(&dir).norm() < 0.03 && (p - c).dot(&dir).abs() < 0.1)
+        .collect();
+    let mut region = pen.clone();
+    region.points.extend_from_slice(&near);
+    let loc = Localization {
+        region,
+        context: Some(merge(&[&pen, &table])),
+        target: Some((0..pen.len() as u32).collect()),
+    };
+    let cfg = AntipodalConfig::default();
+    let grasps = AntipodalGraspDetector::new(cfg.clone())
+        .unwrap()
+        .detect(&loc, &intent("pen"))
+        .unwrap();
+    assert!(!grasps.is_empty(), "no grasp on the pen");
+    let gripper = Gripper::default();
+    for (i, g) in grasps.iter().take(5).enumerate() {
+        // every corner of the swept boxes stays above the true table
+        let boxes = langgrasp_grasp::collision_boxes(
+            &gripper,
+            g.width_m,
+            g.depth_m,
+            cfg.approach_sweep_m,
+            0.0,
+        );
+        for b in &boxes {
+            for k in 0..8 {
+                let s = |bit: i32| if k & bit == 0 { -1.0 } else { 1.0 };
+                let corner = b.center.coords
+                    + Vector3::new(
+                        s(1) * b.half_extents.x,
+                        s(2) * b.half_extents.y,
+                        s(4) * b.half_extents.z,
+                    );
+                let w = g.pose * Point3::from(corner);
+                assert!(
+                    w.z > 0.0005,
+                    "grasp {i}: gripper corner at z = {} ({corner:?}) of {g:?}",
+                    w.z
+                );
+            }
+        }
+        // pen points between the fingers
+        assert!(
+            between_fingers(g, &gripper, &pen.points).len() >= 5,
+            "grasp {i}"
+        );
+    }
+    // the best closes across the pen
+    let x = grasps[0].closing_axis();
+    assert!(
+        x.dot(&dir).abs() < 30f32.to_radians().sin(),
+        "best closes along {x}"
+    );
+    // without the plane, the noisy table points block every top-down hand
+    let plain = AntipodalGraspDetector::new(AntipodalConfig {
+        support_plane: false,
+        ..cfg
+    })
+    .unwrap()
+    .detect(&loc, &intent("pen"))
+    .unwrap();
+    assert!(
+        plain.len() < grasps.len(),
+        "{} grasps without the plane, {} with it",
+        plain.len(),
+        grasps.len()
+    );
+}

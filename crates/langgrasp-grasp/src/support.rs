@@ -1,0 +1,177 @@
+//! The support surface (table top, shelf board) under the target, treated
+//! analytically.
+//!
+//! Depth noise grows with `z²` (≈1–2 mm at 0.65 m), so the points of the
+//! table a low, flat item lies on scatter above the true surface by a few
+//! millimetres: tested as points, they either stop the fingers well above
+//! the table (no depth left on a 1 cm handle) or make every top-down grasp
+//! collide. Instead the plane `n·p + d = 0` (normal `n` toward `up`) is
+//! fitted robustly with RANSAC ([`langgrasp_pcl::fit_plane_ransac`]) on the
+//! non-target points; points of height `h = n·p + d < band` are dropped
+//! from the obstacles and the contents (`band = clamp(3σ̂, …)`, with
+//! `σ̂ = 1.4826 · median|h|` over the points within 1 cm of the plane),
+//! and the gripper is kept `clearance` above the plane exactly: for a box
+//! spanning `X ∈ [x₀, x₁]`, `Y ∈ [−f, f]`, `Z ∈ [z₀, z₁]` in the hand frame
+//! with origin `p`, its lowest height is
+//! `h(p) + min(x₀ n_x, x₁ n_x) − f |n_y| + min(z₀ n_z, z₁ n_z)` with
+//! `n_· = n · axis`.
+
+use langgrasp_core::{Grasp, Gripper, PointCloud};
+use langgrasp_pcl::{RansacParams, fit_plane_ransac};
+use nalgebra::{Point3, Vector3};
+
+/// A support plane below the target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Support {
+    /// Unit normal, pointing up (away from the support).
+    pub normal: Vector3<f32>,
+    /// Offset: height of `p` is `normal · p + d`, metres.
+    pub d: f32,
+    /// Points lower than this above the plane are the support itself.
+    pub band_m: f32,
+    /// Least height of any gripper box above the plane, metres.
+    pub clearance_m: f32,
+}
+
+/// Largest angle between the support's normal and `up`, degrees.
+const MAX_TILT_DEG: f32 = 20.0;
+/// Fewest inliers of a support plane.
+const MIN_INLIERS: usize = 30;
+
+impl Support {
+    /// Height of `p` above the plane, metres.
+    #[inline]
+    pub fn height(&self, p: &Point3<f32>) -> f32 {
+        self.normal.dot(&p.coords) + self.d
+    }
+
+    /// Fits the support plane: up to three RANSAC planes are tried on
+    /// `points` (each after removing the previous one's inliers); the first
+    /// within [`MAX_TILT_DEG`] of `up` that has most of `target` above it
+    /// wins. `None` when there is none.
+    pub fn fit(
+        points: &[Point3<f32>],
+        target: &[Point3<f32>],
+        up: &Vector3<f32>,
+        min_band_m: f32,
+        max_band_m: f32,
+        clearance_m: f32,
+    ) -> Option<Support> {
+        let mut rest: Vec<Point3<f32>> = points.to_vec();
+        let cos_tilt = MAX_TILT_DEG.to_radians().cos();
+        for round in 0..3u64 {
+            if rest.len() < MIN_INLIERS {
+                return None;
+            }
+            let cloud = PointCloud::from_points(rest.clone());
+            let params = RansacParams {
+                distance_m: 0.004,
+                max_iterations: 300,
+                seed: round,
+                ..RansacParams::default()
+            };
+            let fit = fit_plane_ransac(&cloud, &params).ok()?;
+            if fit.inliers.len() < MIN_INLIERS {
+                return None;
+            }
+            let mut normal = fit.plane.normal.into_inner();
+            let mut d = fit.plane.d;
+            if normal.dot(up) < 0.0 {
+                normal = -normal;
+                d = -d;
+            }
+            let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
+            let above = target.iter().filter(|p| h(p) > -0.01).count();
+            if normal.dot(up) >= cos_tilt && above * 10 >= target.len() * 8 {
+                let mut res: Vec<f32> = rest
+                    .iter()
+                    .map(|p| h(p).abs())
+                    .filter(|r| *r < 0.01)
+                    .collect();
+                res.sort_unstable_by(f32::total_cmp);
+                let mad = res.get(res.len() / 2).copied().unwrap_or(0.0);
+                let band_m = (3.0 * 1.4826 * mad).clamp(min_band_m, max_band_m);
+                return Some(Support {
+                    normal,
+                    d,
+                    band_m,
+                    clearance_m,
+                });
+            }
+            let mut keep = vec![true; rest.len()];
+            for &i in &fit.inliers {
+                if let Some(k) = keep.get_mut(i) {
+                    *k = false;
+                }
+            }
+            let mut it = keep.iter();
+            rest.retain(|_| it.next().copied().unwrap_or(true));
+        }
+        None
+    }
+
+    /// Whether `p` belongs to the support (height below the band).
+    #[inline]
+    pub fn is_support(&self, p: &Point3<f32>) -> bool {
+        self.height(p) < self.band_m
+    }
+
+    /// Lowest height above the plane of the gripper of `grasp`, its boxes
+    /// swept back by `sweep_m` along the approach.
+    pub fn lowest_height(&self, grasp: &Grasp, gripper: &Gripper, sweep_m: f32) -> f32 {
+        let boxes =
+            crate::collision::collision_boxes(gripper, grasp.width_m, grasp.depth_m, sweep_m, 0.0);
+        let mut lo = f32::INFINITY;
+        for b in &boxes {
+            for k in 0..8u8 {
+                let s = |bit: u8| if k & bit == 0 { -1.0 } else { 1.0 };
+                let c = b.center.coords
+                    + Vector3::new(
+                        s(1) * b.half_extents.x,
+                        s(2) * b.half_extents.y,
+                        s(4) * b.half_extents.z,
+                    );
+                lo = lo.min(self.height(&(grasp.pose * Point3::from(c))));
+            }
+        }
+        lo
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A noisy table (uniform ±2.5 mm) with an item above it: the fitted
+    /// plane is the table's mid-plane, the band covers the noise.
+    #[test]
+    fn fits_the_table_under_the_item() {
+        let mut table = Vec::new();
+        for i in 0..100 {
+            for j in 0..100 {
+                let k = (i * 100 + j) as f32;
+                let noise =
+                    0.0025 * (((k * 12.9898).sin() * 43_758.547).rem_euclid(1.0) * 2.0 - 1.0);
+                table.push(Point3::new(
+                    -0.15 + 0.003 * i as f32,
+                    -0.15 + 0.003 * j as f32,
+                    0.3 + noise,
+                ));
+            }
+        }
+        let item: Vec<Point3<f32>> = (0..50)
+            .map(|i| Point3::new(0.001 * i as f32, 0.0, 0.31))
+            .collect();
+        let up = Vector3::z();
+        let s = Support::fit(&table, &item, &up, 0.003, 0.008, 0.002).unwrap();
+        assert!(s.normal.dot(&up) > 0.999, "{:?}", s.normal);
+        let h0 = s.height(&Point3::new(0.0, 0.0, 0.3));
+        assert!(h0.abs() < 5e-4, "table mid-plane at {h0}");
+        assert!(s.band_m >= 0.0025 && s.band_m <= 0.008, "band {}", s.band_m);
+        assert!(table.iter().filter(|p| s.is_support(p)).count() > 9_500);
+        assert!(!item.iter().any(|p| s.is_support(p)));
+        // an item below the only plane: no support
+        let below: Vec<Point3<f32>> = item.iter().map(|p| p - Vector3::z() * 0.03).collect();
+        assert!(Support::fit(&table, &below, &up, 0.003, 0.008, 0.002).is_none());
+    }
+}
