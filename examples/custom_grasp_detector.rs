@@ -7,7 +7,9 @@
 
 use langgrasp::config::Config;
 use langgrasp::core::nalgebra::{Matrix3, SymmetricEigen, Vector3};
-use langgrasp::core::{Dialogue, Grasp, GraspDetector, GraspIntent, LangGrasp, Localization, Result, SceneKind};
+use langgrasp::core::{
+    Dialogue, Grasp, GraspDetector, GraspIntent, LangGrasp, Localization, Result, SceneKind,
+};
 use langgrasp::seg::SimSegmenter;
 use langgrasp::sim::{SceneSpec, SimArm, SimCamera, SimWorld};
 use std::sync::Arc;
@@ -22,7 +24,10 @@ impl GraspDetector for TopDown {
 
     fn detect(&self, loc: &Localization, intent: &GraspIntent) -> Result<Vec<Grasp>> {
         // Only the points on the requested object / part.
-        let pts: Vec<_> = (0..loc.region.len()).filter(|&i| loc.is_target(i)).map(|i| loc.region.points[i]).collect();
+        let pts: Vec<_> = (0..loc.region.len())
+            .filter(|&i| loc.is_target(i))
+            .map(|i| loc.region.points[i])
+            .collect();
         if pts.len() < 10 {
             return Ok(vec![]); // an explicit "no grasp"
         }
@@ -38,15 +43,27 @@ impl GraspDetector for TopDown {
         }
         let eig = SymmetricEigen::new(cov / n);
         // The eigenvector with the smallest non-vertical spread is the closing axis.
-        let mut order: Vec<usize> = (0..3).filter(|&i| eig.eigenvectors.column(i).dot(&up).abs() < 0.5).collect();
+        let mut order: Vec<usize> = (0..3)
+            .filter(|&i| eig.eigenvectors.column(i).dot(&up).abs() < 0.5)
+            .collect();
         order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-        let Some(&i) = order.first() else { return Ok(vec![]) };
+        let Some(&i) = order.first() else {
+            return Ok(vec![]);
+        };
         let closing: Vector3<f32> = eig.eigenvectors.column(i).into_owned();
-        let width: f32 = pts.iter().map(|p| (p.coords - c).dot(&closing).abs()).fold(0.0, f32::max) * 2.0 + 0.01;
+        let width: f32 = pts
+            .iter()
+            .map(|p| (p.coords - c).dot(&closing).abs())
+            .fold(0.0, f32::max)
+            * 2.0
+            + 0.01;
         if width > 0.085 {
             return Ok(vec![]);
         }
-        let top = pts.iter().map(|p| p.coords.dot(&up)).fold(f32::MIN, f32::max);
+        let top = pts
+            .iter()
+            .map(|p| p.coords.dot(&up))
+            .fold(f32::MIN, f32::max);
         let center = c + up * (top - c.dot(&up) - 0.01);
         let g = Grasp::from_axes(center.into(), -up, closing, width, 0.02, 0.02)?;
         Ok(vec![Grasp { score: 1.0, ..g }])
@@ -55,7 +72,11 @@ impl GraspDetector for TopDown {
 
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let config = Config::default();
-    let spec = SceneSpec::with_objects(SceneKind::Table, 5, ["banana", "mug", "pen", "apple", "sponge"]);
+    let spec = SceneSpec::with_objects(
+        SceneKind::Table,
+        5,
+        ["banana", "mug", "pen", "apple", "sponge"],
+    );
     let world = Arc::new(SimWorld::from_spec(&spec)?);
     let camera = SimCamera::new(world.clone());
     let pipeline = LangGrasp::builder()

@@ -31,17 +31,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for s in &report.steps {
             match &s.outcome {
                 StepOutcome::Done(r) => {
-                    let grasp = r.grasp.as_ref().map(|g| format!(" (grasp score {:.2}, width {:.3} m)", g.score, g.width_m));
-                    println!("  step {} {} {}: ok{}", s.step.step, s.step.action, s.step.target.object, grasp.unwrap_or_default());
+                    let grasp = r.grasp.as_ref().map(|g| {
+                        format!(" (grasp score {:.2}, width {:.3} m)", g.score, g.width_m)
+                    });
+                    println!(
+                        "  step {} {} {}: ok{}",
+                        s.step.step,
+                        s.step.action,
+                        s.step.target.object,
+                        grasp.unwrap_or_default()
+                    );
                 }
-                StepOutcome::Failed(f) => println!("  step {} {}: FAILED at {f}", s.step.step, s.step.action),
+                StepOutcome::Failed(f) => {
+                    println!("  step {} {}: FAILED at {f}", s.step.step, s.step.action)
+                }
                 _ => println!("  step {} skipped", s.step.step),
             }
         }
         // What the simulated user received, and which end points at them.
         for e in session.world.events() {
             if let WorldEvent::HandedOver(h) = e {
-                println!("  handed over the {} held by the {}; the {} points at the user", h.object, h.grasped_part, h.part_toward_user);
+                println!(
+                    "  handed over the {} held by the {}; the {} points at the user",
+                    h.object, h.grasped_part, h.part_toward_user
+                );
             }
         }
         println!();

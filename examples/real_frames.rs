@@ -7,16 +7,25 @@
 //! `cargo run --release --example real_frames -- ../shared/data/real/graspnet_example`
 
 use langgrasp::config::Config;
-use langgrasp::core::{CameraInfo, Dialogue, DepthImage, LangGrasp, RgbdFrame, SceneContext, camera};
 use langgrasp::core::nalgebra::Isometry3;
 use langgrasp::core::reference::RecordingArm;
+use langgrasp::core::{
+    CameraInfo, DepthImage, Dialogue, LangGrasp, RgbdFrame, SceneContext, camera,
+};
 use langgrasp::seg::ColorSegmenter;
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dir = PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| "../shared/data/real/graspnet_example".into()));
+    let dir = PathBuf::from(
+        std::env::args()
+            .nth(1)
+            .unwrap_or_else(|| "../shared/data/real/graspnet_example".into()),
+    );
     if !dir.join("color.png").exists() {
-        eprintln!("no frame at {}: pass the folder of color.png, depth.png and intrinsics.json", dir.display());
+        eprintln!(
+            "no frame at {}: pass the folder of color.png, depth.png and intrinsics.json",
+            dir.display()
+        );
         return Ok(());
     }
     let info = CameraInfo::load(dir.join("intrinsics.json"))?;
@@ -24,7 +33,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let depth = DepthImage::load_png(dir.join("depth.png"), info.depth_scale)?;
     let mut frame = RgbdFrame::new(rgb, depth, info.intrinsics, Isometry3::identity())?;
     frame.camera_to_world = langgrasp::realcam::level_from_table(&frame)?;
-    println!("camera height above the table: {:.3} m", frame.camera_to_world.translation.vector.z);
+    println!(
+        "camera height above the table: {:.3} m",
+        frame.camera_to_world.translation.vector.z
+    );
 
     let config = Config::default();
     let arm = std::sync::Arc::new(RecordingArm::new(config.pipeline.workspace));
@@ -55,6 +67,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!("step {}: {f}", s.step.step);
         }
     }
-    println!("arm commands recorded (nothing moved): {}", arm.commands().len());
+    println!(
+        "arm commands recorded (nothing moved): {}",
+        arm.commands().len()
+    );
     Ok(())
 }

@@ -10,13 +10,21 @@ use langgrasp::session::SimSession;
 use langgrasp::sim::{SceneSpec, WorldEvent};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let spec = SceneSpec::with_objects(SceneKind::Table, 11, ["basket", "apple", "orange", "fruit knife", "spoon", "bowl"]);
+    let spec = SceneSpec::with_objects(
+        SceneKind::Table,
+        11,
+        ["basket", "apple", "orange", "fruit knife", "spoon", "bowl"],
+    );
     let session = SimSession::new(&Config::default(), &spec, SimSession::offline_parser())?;
     let mut dialogue = Dialogue::from_user("Put the food into the basket.");
     let plan = session.converse(&mut dialogue, &mut |_| None)?;
     println!("plan ({} steps): {}", plan.steps.len(), plan.task);
     for s in &plan.steps {
-        let dest = s.destination.as_ref().map(|d| format!(" -> {}", d.name())).unwrap_or_default();
+        let dest = s
+            .destination
+            .as_ref()
+            .map(|d| format!(" -> {}", d.name()))
+            .unwrap_or_default();
         println!("  {}. {} {}{dest}", s.step, s.action, s.target.object);
     }
     let report = session.execute(&plan)?;
@@ -26,12 +34,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             StepOutcome::Failed(f) => format!("failed: {f}"),
             _ => "skipped".to_string(),
         };
-        println!("step {} {} {}: {status}", s.step.step, s.step.action, s.step.target.object);
+        println!(
+            "step {} {} {}: {status}",
+            s.step.step, s.step.action, s.step.target.object
+        );
     }
     // Where everything ended up in the simulated world.
     for e in session.world.events() {
         if let WorldEvent::Placed(p) = e {
-            println!("{} now rests on the {}{}", p.object, p.support, p.inside.map(|c| format!(", inside the {c}")).unwrap_or_default());
+            println!(
+                "{} now rests on the {}{}",
+                p.object,
+                p.support,
+                p.inside
+                    .map(|c| format!(", inside the {c}"))
+                    .unwrap_or_default()
+            );
         }
     }
     Ok(())

@@ -78,7 +78,11 @@ impl CameraIntrinsics {
         }
         // The kernels compute in f32: the numbers must be finite there too.
         let f32_finite = |v: f64| (v as f32).is_finite();
-        if !(f32_finite(self.fx) && f32_finite(self.fy) && f32_finite(self.cx) && f32_finite(self.cy)) {
+        if !(f32_finite(self.fx)
+            && f32_finite(self.fy)
+            && f32_finite(self.cx)
+            && f32_finite(self.cy))
+        {
             return bad(format!(
                 "fx, fy, cx, cy = {}, {}, {}, {} must be finite in single precision",
                 self.fx, self.fy, self.cx, self.cy

@@ -150,7 +150,9 @@ impl Grasp {
         // Nearly orthonormal (checked above): the quaternion of the matrix,
         // renormalised, is its nearest rotation (exact for half turns too).
         // Extracted in f64: near half turns the f32 extraction loses ~1e-5.
-        let rot64 = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(ours.cast::<f64>()));
+        let rot64 = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+            ours.cast::<f64>(),
+        ));
         let rot = UnitQuaternion::new_normalize(rot64.into_inner().cast::<f32>());
         let t = Translation3::new(row[13], row[14], row[15]);
         let g = Grasp {
