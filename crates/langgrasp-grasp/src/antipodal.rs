@@ -77,7 +77,7 @@
 //!    then in rank order each candidate is checked against the whole swept
 //!    gripper model ([`crate::collision`], the part of the approach path
 //!    beyond the local neighbourhood included), suppressed if it duplicates
-//!    a kept grasp ([`crate::nms`]), and checked once more against the
+//!    a kept grasp ([`crate::nms()`]), and checked once more against the
 //!    full-resolution context with no margin, until `max_grasps` are kept.
 
 use crate::collision::{CollisionChecker, Tree, build_tree};
