@@ -15,7 +15,7 @@
 //! detector (or was derived from a detected grasp and a validated
 //! destination) and passed the [`Workspace`] check.
 
-use crate::arm::{ArmBackend, ArmCommand, ArmReport, Motion, Workspace};
+use crate::arm::{ArmBackend, ArmCommand, ArmFailure, ArmReport, Motion, Workspace};
 use crate::camera::RgbdFrame;
 use crate::capture::FrameSource;
 use crate::catalog::Place;
@@ -73,6 +73,10 @@ pub struct PipelineConfig {
     pub places: PlaceTargets,
     /// Fall back from a part to the whole object when the part is not found.
     pub part_fallback: bool,
+    /// Most grasps tried for one grasp step: a grasp the arm reports as
+    /// slipped, missed or on the wrong part is retried with the next-ranked
+    /// safe grasp (collisions are never retried).
+    pub max_grasp_attempts: usize,
 }
 
 impl Default for PipelineConfig {
@@ -86,6 +90,7 @@ impl Default for PipelineConfig {
             workspace: Workspace::default(),
             places: PlaceTargets::default(),
             part_fallback: true,
+            max_grasp_attempts: 3,
         }
     }
 }
@@ -635,7 +640,7 @@ impl LangGrasp {
         // The first ranked grasp that passes the safety layer is executed.
         let arm_ws = self.arm.workspace();
         let mut first_violation = None;
-        let mut chosen = None;
+        let mut safe = Vec::new();
         for (i, g) in grasps.iter().enumerate() {
             let gw = g.transformed(&cam_to_world);
             let cmd = ArmCommand::Grasp {
@@ -649,34 +654,58 @@ impl LangGrasp {
                 .check_command(&cmd)
                 .and_then(|_| arm_ws.check_command(&cmd))
             {
-                Ok(()) => {
-                    chosen = Some((i, gw, cmd));
-                    break;
-                }
+                Ok(()) => safe.push((i, gw, cmd)),
                 Err(v) => {
                     first_violation.get_or_insert(v);
                 }
             }
         }
-        let Some((idx, grasp_world, cmd)) = chosen else {
+        if safe.is_empty() {
             let v = first_violation
                 .map(Error::Safety)
                 .unwrap_or(Error::NoGrasp {
                     reason: "no grasp passed the safety check".into(),
                 });
             return Err(fail(Stage::Safety, v));
-        };
+        }
         // Remember the whole object's extent for placing / handing over.
         let (centroid_world, centroid_height_m) =
             self.object_extent(&frame, &step.target, &det, &cam_to_world);
-        self.emit(PipelineEvent::ArmCommand {
-            step: step.step,
-            command: cmd.name(),
-        });
-        let report = self.arm.execute(&cmd).map_err(|e| match e {
-            Error::Safety(_) => fail(Stage::Safety, e),
-            other => fail(Stage::Arm, other),
-        })?;
+        // Execute the best safe grasp; a grasp that closed without holding
+        // the item (slipped, missed, wrong part: what a gripper's width
+        // feedback shows) is retried with the next one. Collisions are not.
+        let attempts = self.config.max_grasp_attempts.max(1);
+        let mut last_failure = None;
+        let mut executed = None;
+        for (i, gw, cmd) in safe.into_iter().take(attempts) {
+            self.emit(PipelineEvent::ArmCommand {
+                step: step.step,
+                command: cmd.name(),
+            });
+            match self.arm.execute(&cmd) {
+                Ok(report) => {
+                    executed = Some((i, gw, report));
+                    break;
+                }
+                Err(Error::ArmFailed {
+                    action,
+                    failure:
+                        failure @ (ArmFailure::Slipped
+                        | ArmFailure::MissedTarget
+                        | ArmFailure::WrongPart { .. }),
+                }) => {
+                    last_failure = Some(Error::ArmFailed { action, failure });
+                }
+                Err(e @ Error::Safety(_)) => return Err(fail(Stage::Safety, e)),
+                Err(e) => return Err(fail(Stage::Arm, e)),
+            }
+        }
+        let Some((idx, grasp_world, report)) = executed else {
+            let e = last_failure.unwrap_or(Error::NoGrasp {
+                reason: "no grasp attempt was made".into(),
+            });
+            return Err(fail(Stage::Arm, e));
+        };
         *held = Some(Held {
             object: step.target.object.clone(),
             grasp_world: grasp_world.clone(),
