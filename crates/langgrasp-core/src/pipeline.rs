@@ -750,14 +750,7 @@ impl LangGrasp {
             None
         };
         let loc = whole.as_ref().unwrap_or(&det.localization);
-        let pts: Vec<Point3<f32>> = match &loc.target {
-            Some(idx) => idx
-                .iter()
-                .filter_map(|&i| loc.region.points.get(i as usize))
-                .map(|p| cam_to_world * p)
-                .collect(),
-            None => loc.region.points.iter().map(|p| cam_to_world * p).collect(),
-        };
+        let pts = target_points_world(loc, cam_to_world);
         if pts.is_empty() {
             return (Point3::from(cam_to_world.translation.vector), 0.0);
         }
@@ -895,18 +888,23 @@ impl LangGrasp {
     }
 }
 
-/// The spot above a container to drop an item into: the centre of its
-/// target points, at the height of its top.
-fn container_spot(det: &Detection, cam_to_world: &Isometry3<f32>) -> Point3<f32> {
-    let loc = &det.localization;
-    let pts: Vec<Point3<f32>> = match &loc.target {
+/// The target points of a localization, in the world frame.
+fn target_points_world(loc: &Localization, cam_to_world: &Isometry3<f32>) -> Vec<Point3<f32>> {
+    match &loc.target {
         Some(idx) => idx
             .iter()
             .filter_map(|&i| loc.region.points.get(i as usize))
             .map(|p| cam_to_world * p)
             .collect(),
         None => loc.region.points.iter().map(|p| cam_to_world * p).collect(),
-    };
+    }
+}
+
+/// The spot above a container to drop an item into: the centre of its
+/// target points, at the height of its top.
+fn container_spot(det: &Detection, cam_to_world: &Isometry3<f32>) -> Point3<f32> {
+    let loc = &det.localization;
+    let pts = target_points_world(loc, cam_to_world);
     let n = pts.len().max(1) as f32;
     let c = pts.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n;
     let top = pts.iter().map(|p| p.z).fold(f32::NEG_INFINITY, f32::max);
