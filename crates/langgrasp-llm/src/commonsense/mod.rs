@@ -896,6 +896,26 @@ enum Pick {
     Nothing,
 }
 
+impl Cmd {
+    /// Records a pick: the chosen object (or the tie to ask about) and the
+    /// needs it was chosen for; `None` when nothing fits.
+    fn take_pick(&mut self, pick: Pick, needs: &[(Need, f32)]) -> Option<()> {
+        match pick {
+            Pick::One(o, ranked) => {
+                self.objects.push(o);
+                self.candidates = ranked;
+            }
+            Pick::Tie(t) => {
+                self.candidates = t.clone();
+                self.open = Some(t);
+            }
+            Pick::Nothing => return None,
+        }
+        self.needs = needs.iter().map(|(n, _)| *n).collect();
+        Some(())
+    }
+}
+
 /// Picks the one object that serves the needs and fits the modifiers best.
 fn pick_one(cands: &[&'static str], needs: &[(Need, f32)], mods: &Mods) -> Pick {
     let mut c: Vec<&'static str> = cands.to_vec();
@@ -1213,18 +1233,9 @@ fn resolve(info: &TurnInfo, scene: &Scene, referent: &[&'static str]) -> Outcome
                                 scene.list()
                             ));
                         }
-                        match pick_one(from, &needs, &mods) {
-                            Pick::One(o, ranked) => {
-                                cmd.objects.push(o);
-                                cmd.candidates = ranked;
-                                cmd.needs = needs.iter().map(|(n, _)| *n).collect();
-                            }
-                            Pick::Tie(t) => {
-                                cmd.candidates = t.clone();
-                                cmd.open = Some(t);
-                                cmd.needs = needs.iter().map(|(n, _)| *n).collect();
-                            }
-                            Pick::Nothing => {
+                        match cmd.take_pick(pick_one(from, &needs, &mods), &needs) {
+                            Some(()) => {}
+                            None => {
                                 return decline(format!(
                                     "I cannot see a {} that fits. I can see: {}.",
                                     g.noun(),
@@ -1290,18 +1301,9 @@ fn resolve(info: &TurnInfo, scene: &Scene, referent: &[&'static str]) -> Outcome
                     } else if needs.is_empty() && mods.is_empty() {
                         cmd.open = Some(pool.clone());
                     } else {
-                        match pick_one(&pool, &needs, &mods) {
-                            Pick::One(o, ranked) => {
-                                cmd.objects.push(o);
-                                cmd.candidates = ranked;
-                                cmd.needs = needs.iter().map(|(n, _)| *n).collect();
-                            }
-                            Pick::Tie(t) => {
-                                cmd.candidates = t.clone();
-                                cmd.open = Some(t);
-                                cmd.needs = needs.iter().map(|(n, _)| *n).collect();
-                            }
-                            Pick::Nothing => {
+                        match cmd.take_pick(pick_one(&pool, &needs, &mods), &needs) {
+                            Some(()) => {}
+                            None => {
                                 let why = needs
                                     .first()
                                     .map(|(n, _)| {
