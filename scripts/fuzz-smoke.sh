@@ -16,6 +16,10 @@ cd "$(dirname "$0")/.."
 SECS="${1:-5}"
 export RUSTC_BOOTSTRAP=1
 export FUZZ_SANITIZER="${FUZZ_SANITIZER:-none}"
+# A fixed seed, so a CI run replays the same mutations as the run before it
+# (up to how many fit in the time): a finding fails every run, not one in
+# ten, and is fixed, not re-rolled. Long hunts use scripts/fuzz.sh unseeded.
+export FUZZ_SEED="${FUZZ_SEED:-1}"
 
 if ! cargo fuzz --version >/dev/null 2>&1; then
     echo "fuzz-smoke: installing cargo-fuzz from crates.io" >&2

@@ -5,6 +5,7 @@
 #   scripts/fuzz.sh [SECONDS] [TARGET...]     # default 60 s, every target
 #   FUZZ_RUNS=1000000 scripts/fuzz.sh 0 plan_json   # a run count instead of a time
 #   FUZZ_RUNS=1000000 scripts/fuzz.sh 300 ply       # whichever comes first
+#   FUZZ_SEED=1 scripts/fuzz.sh 5                   # libFuzzer's random seed, fixed
 #
 # Toolchain: stable Rust with RUSTC_BOOTSTRAP=1 (cargo-fuzz passes nightly-only
 # -Z flags for the sanitizer and the coverage instrumentation). Sanitizer:
@@ -57,6 +58,7 @@ for t in "${TARGETS[@]}"; do
     else
         limit="-max_total_time=$SECONDS_PER_TARGET"
     fi
+    [ -n "${FUZZ_SEED:-}" ] && limit="$limit -seed=$FUZZ_SEED"
     log="$(mktemp)"
     # shellcheck disable=SC2046
     cargo fuzz run -O --sanitizer "$SANITIZER" "$t" "corpus/$t" "seeds/$t" -- \

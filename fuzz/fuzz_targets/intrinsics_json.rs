@@ -29,17 +29,10 @@ fuzz_target!(|data: &[u8]| {
     let back = CameraInfo::from_json_str(&json).expect("re-parses");
     assert_eq!(back, info, "intrinsics JSON round trip");
     // Deproject / project must not panic for any accepted camera, and give
-    // finite pixels where the intrinsics fit the f32 math they use.
-    // (Finding of this target, crash-719f94c6: `CameraIntrinsics::validate`
-    // accepts fx = 6.8e89, which is infinite as f32, so every projection of
-    // such a camera is NaN. Until validate refuses it, the oracle is gated.)
+    // finite pixels (validate refuses focal lengths too large for the f32
+    // math they use: crash-719f94c6, fx = 6.8e89).
     let p = k.deproject(k.cx as f32, k.cy as f32, 1.0);
-    let fits_f32 = [k.fx, k.fy, k.cx, k.cy]
-        .iter()
-        .all(|v| (*v as f32).is_finite());
-    if let Some((u, v)) = k.project(&p)
-        && fits_f32
-    {
+    if let Some((u, v)) = k.project(&p) {
         assert!(
             u.is_finite() && v.is_finite(),
             "{k:?} projects {p:?} to ({u}, {v})"

@@ -451,3 +451,21 @@ fn regression_intrinsics_that_overflow_f32_are_refused() {
         "{r:?}"
     );
 }
+
+/// fuzz/regressions/intrinsics_json/fx_round_trip_last_digit.json: a focal
+/// length of 1.122e19 written back to JSON and parsed again came back one
+/// ulp off, because serde_json's default float parser is not correctly
+/// rounded. The workspace enables serde_json's `float_roundtrip`.
+#[test]
+fn regression_intrinsics_json_round_trips_every_float() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fuzz/regressions/intrinsics_json/fx_round_trip_last_digit.json"
+    ))
+    .unwrap();
+    let info = langgrasp_core::camera::CameraInfo::from_json_str(&text).unwrap();
+    let back =
+        langgrasp_core::camera::CameraInfo::from_json_str(&serde_json::to_string(&info).unwrap())
+            .unwrap();
+    assert_eq!(back, info);
+}
