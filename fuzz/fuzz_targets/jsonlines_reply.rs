@@ -1,44 +1,59 @@
 //! Replies of a JSON-lines arm driver (`langgrasp_core::jsonlines_arm`).
 //!
-//! A fake driver on 127.0.0.1 answers the bridge with the fuzz input, one
-//! line per request (`@ID` in a line becomes the id of the latest request,
-//! so replies can match; a line is also sent when no request arrives
-//! within 2 ms, so blank or stray lines cannot stall the run). When the
-//! input runs out the driver hangs up. The first byte picks the command.
+//! The driver is in memory (`Transport::InMemory`): the bridge's own
+//! line framing, id matching, reply parsing and feedback checks run on the
+//! fuzz input exactly as on a child's stdout or a socket, without the
+//! socket, the reader thread and the timeouts (the socket and child paths
+//! are tested end to end in `crates/langgrasp-core/tests/jsonlines_arm.rs`).
+//!
+//! Input: the first byte picks three commands (base 5: grasp, grasp,
+//! place, handover, open); the rest is the driver's output, one line per
+//! call of the driver (at most 64): each request is answered with the next
+//! line, and while a request is unanswered (blank line, stale id, partial
+//! line) the driver is asked again and sends the next one; `@ID` in a line
+//! becomes the id of the latest request. When the lines run out the driver
+//! hangs up, so no request ever waits for its timeout.
 //!
 //! Oracles beyond "never panics": whatever the driver answers (including a
-//! `hello` with a huge workspace), every `move` the bridge sends is inside
-//! the client's workspace box and above its table, at no more than its
-//! speed; every `close` is at no more than its force.
+//! `hello` with a huge workspace), the effective workspace is inside the
+//! client's; every `move` the bridge sends is inside the client's
+//! workspace box and above its table, at no more than its speed; every
+//! `close` is at no more than its force; ids increase; a link failure
+//! latches the bridge, and a latched bridge sends nothing but `stop`; a
+//! place or handover with nothing held sends nothing.
 #![no_main]
 
-use langgrasp_core::jsonlines_arm::{JsonLinesArm, JsonLinesArmConfig};
+use langgrasp_core::jsonlines_arm::{
+    InMemoryDriver, JsonLinesArm, JsonLinesArmConfig, JsonLinesError, Transport,
+};
 use langgrasp_core::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use langgrasp_core::{ArmBackend, ArmCommand, Grasp, Motion, Workspace};
+use langgrasp_core::{ArmBackend, ArmCommand, ArmFailure, Error, Grasp, Motion, Workspace};
 use libfuzzer_sys::fuzz_target;
 use serde_json::Value;
-use std::io::{BufRead, BufReader, ErrorKind, Write};
-use std::net::{Shutdown, TcpListener};
-use std::sync::OnceLock;
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
-fn listener() -> &'static TcpListener {
-    static L: OnceLock<TcpListener> = OnceLock::new();
-    L.get_or_init(|| TcpListener::bind("127.0.0.1:0").expect("bind"))
-}
 
 fn client_workspace() -> Workspace {
     Workspace::default()
 }
 
-/// Checks one request the bridge sent against the client's limits.
-fn check_request(line: &str) {
+/// Checks one request the bridge sent against the client's limits; returns
+/// its id and op.
+fn check_request(line: &[u8]) -> (u64, String) {
     let ws = client_workspace();
-    let Ok(v) = serde_json::from_str::<Value>(line) else {
-        panic!("the bridge sent a line that is not JSON: {line}");
+    let Ok(v) = serde_json::from_slice::<Value>(line) else {
+        panic!(
+            "the bridge sent a line that is not JSON: {}",
+            String::from_utf8_lossy(line)
+        );
     };
-    match v.get("op").and_then(Value::as_str) {
-        Some("move") => {
+    let line = String::from_utf8_lossy(line);
+    let id = v["id"].as_u64().expect("request id");
+    let op = v["op"].as_str().expect("request op").to_string();
+    assert!(v["timeout_ms"].as_u64().is_some(), "no timeout: {line}");
+    match op.as_str() {
+        "move" => {
             let p = &v["pose"]["position_m"];
             let p = Point3::new(
                 p[0].as_f64().expect("x") as f32,
@@ -55,67 +70,17 @@ fn check_request(line: &str) {
                 "speed over the limit: {line}"
             );
         }
-        Some("close") => {
+        "close" => {
             let force = v["force_n"].as_f64().expect("force") as f32;
             assert!(
                 (0.0..=ws.max_force_n).contains(&force),
                 "force over the limit: {line}"
             );
         }
-        _ => {}
+        "hello" | "open" | "stop" => {}
+        other => panic!("unknown op {other}: {line}"),
     }
-}
-
-fn serve(lines: Vec<String>) {
-    let Ok((stream, _)) = listener().accept() else {
-        return;
-    };
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(2)));
-    let mut out = match stream.try_clone() {
-        Ok(s) => s,
-        Err(_) => return,
-    };
-    let mut reader = BufReader::new(stream);
-    let mut last_id = 0u64;
-    let mut buf = String::new();
-    for line in lines {
-        buf.clear();
-        match reader.read_line(&mut buf) {
-            Ok(0) => break,
-            Ok(_) => {
-                check_request(buf.trim_end());
-                if let Ok(v) = serde_json::from_str::<Value>(&buf)
-                    && let Some(id) = v.get("id").and_then(Value::as_u64)
-                {
-                    last_id = id;
-                }
-            }
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-            Err(_) => break,
-        }
-        let reply = line.replace("@ID", &last_id.to_string());
-        if out
-            .write_all(reply.as_bytes())
-            .and_then(|_| out.write_all(b"\n"))
-            .is_err()
-        {
-            break;
-        }
-    }
-    // Check whatever else the bridge sent before hanging up.
-    let _ = stream_drain(&mut reader);
-    let _ = out.shutdown(Shutdown::Both);
-}
-
-fn stream_drain(reader: &mut BufReader<std::net::TcpStream>) -> std::io::Result<()> {
-    let mut buf = String::new();
-    loop {
-        buf.clear();
-        if reader.read_line(&mut buf)? == 0 {
-            return Ok(());
-        }
-        check_request(buf.trim_end());
-    }
+    (id, op)
 }
 
 fn command(kind: u8) -> ArmCommand {
@@ -154,30 +119,96 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let text = String::from_utf8_lossy(rest);
-    let lines: Vec<String> = text.split('\n').take(64).map(str::to_string).collect();
-    let addr = listener().local_addr().expect("addr").to_string();
-    let driver = std::thread::spawn(move || serve(lines));
-    let mut cfg = JsonLinesArmConfig::tcp(addr);
-    cfg.workspace = client_workspace();
-    cfg.connect_timeout = Duration::from_millis(300);
-    cfg.move_timeout = Duration::from_millis(40);
-    cfg.gripper_timeout = Duration::from_millis(40);
-    cfg.handover_timeout = Duration::from_millis(40);
-    cfg.stop_timeout = Duration::from_millis(40);
-    cfg.reply_grace = Duration::from_millis(10);
-    if let Ok(arm) = JsonLinesArm::connect(cfg) {
-        let eff = arm.workspace();
-        let client = client_workspace();
-        for i in 0..3 {
-            assert!(
-                eff.min_m[i] >= client.min_m[i] && eff.max_m[i] <= client.max_m[i],
-                "effective box wider than the client's"
-            );
+    let mut lines: VecDeque<String> = text.split('\n').take(64).map(str::to_string).collect();
+    // (id, op) of every request, in order.
+    let sent: Arc<Mutex<Vec<(u64, String)>>> = Arc::default();
+    let log = sent.clone();
+    let mut last_id = 0u64;
+    let driver = InMemoryDriver::new(move |request| {
+        if let Some(request) = request {
+            let (id, op) = check_request(request);
+            let mut log = log.lock().unwrap();
+            if let Some((prev, _)) = log.last() {
+                assert!(id > *prev, "ids do not increase: {id} after {prev}");
+            }
+            log.push((id, op));
+            last_id = id;
         }
-        assert!(eff.max_speed_m_s <= client.max_speed_m_s && eff.max_force_n <= client.max_force_n);
-        let _ = arm.execute(&command(kind));
-        let _ = arm.execute(&command(kind / 5));
-        let _ = arm.stop();
+        let mut line = lines.pop_front()?.replace("@ID", &last_id.to_string());
+        line.push('\n');
+        Some(line.into_bytes())
+    });
+    let mut cfg = JsonLinesArmConfig::new(Transport::InMemory(driver));
+    cfg.workspace = client_workspace();
+    // Never waited for (the driver always answers or hangs up); short all
+    // the same, so that a bug here shows as a slow unit, not a hang.
+    cfg.connect_timeout = Duration::from_millis(50);
+    cfg.move_timeout = Duration::from_millis(20);
+    cfg.gripper_timeout = Duration::from_millis(20);
+    cfg.handover_timeout = Duration::from_millis(20);
+    cfg.stop_timeout = Duration::from_millis(20);
+    cfg.reply_grace = Duration::from_millis(5);
+    let Ok(arm) = JsonLinesArm::connect(cfg) else {
+        return;
+    };
+    let eff = arm.workspace();
+    let client = client_workspace();
+    for i in 0..3 {
+        assert!(
+            eff.min_m[i] >= client.min_m[i] && eff.max_m[i] <= client.max_m[i],
+            "effective box wider than the client's"
+        );
     }
-    let _ = driver.join();
+    assert!(eff.table_height_m >= client.table_height_m);
+    assert!(eff.min_height_above_table_m >= client.min_height_above_table_m);
+    assert!(eff.max_speed_m_s <= client.max_speed_m_s && eff.max_force_n <= client.max_force_n);
+    let count = || sent.lock().unwrap().len();
+    let mut k = kind;
+    for _ in 0..3 {
+        let cmd = command(k);
+        k /= 5;
+        let latched_before = arm.latched().is_some();
+        let before = count();
+        let result = arm.execute(&cmd);
+        let new: Vec<String> = sent.lock().unwrap()[before..]
+            .iter()
+            .map(|(_, op)| op.clone())
+            .collect();
+        if latched_before {
+            assert!(new.is_empty(), "a latched bridge sent {new:?}");
+            assert!(
+                matches!(
+                    result
+                        .as_ref()
+                        .err()
+                        .and_then(Error::downcast_backend::<JsonLinesError>),
+                    Some(JsonLinesError::Latched { .. })
+                ),
+                "a latched bridge answered {result:?}"
+            );
+            continue;
+        }
+        match &result {
+            Err(Error::ArmFailed {
+                failure: ArmFailure::NothingHeld,
+                ..
+            }) => {
+                assert!(
+                    new.is_empty(),
+                    "sent {new:?} for a release with nothing held"
+                );
+            }
+            Err(e) => {
+                if let Some(link) = e.downcast_backend::<JsonLinesError>() {
+                    assert!(arm.latched().is_some(), "not latched after {link}");
+                }
+            }
+            Ok(report) => {
+                if matches!(cmd, ArmCommand::Grasp { .. }) {
+                    assert!(report.holding.is_some(), "a grasp that held nothing");
+                }
+            }
+        }
+    }
+    let _ = arm.stop();
 });

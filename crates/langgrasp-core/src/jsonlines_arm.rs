@@ -1,6 +1,7 @@
 //! [`JsonLinesArm`]: an [`ArmBackend`] that drives any real robot through a
 //! small JSON-lines protocol, spoken with a driver program started as a
-//! child process (its stdin/stdout) or over TCP.
+//! child process (its stdin/stdout) or over TCP ([`Transport`]; an
+//! in-process driver function, [`InMemoryDriver`], serves tests and fuzzing).
 //!
 //! The driver is the only robot-specific code a user writes: a loop that
 //! reads one JSON request per line, moves the robot, and writes one JSON
@@ -145,7 +146,54 @@ pub enum Transport {
         /// The address.
         addr: String,
     },
+    /// A driver running in this process ([`InMemoryDriver`]): for tests,
+    /// fuzzing and simulations. Its replies go through the same line
+    /// framing, id matching, parsing and checks as a child's or a socket's.
+    InMemory(InMemoryDriver),
 }
+
+/// A driver that is a function in this process (see
+/// [`Transport::InMemory`]).
+///
+/// The bridge calls the function with `Some(line)` for each request it
+/// sends (the JSON line without its `\n`); the function returns the bytes
+/// the driver writes back (any number of `\n`-terminated lines, or a part
+/// of one), or `None` to hang up (end of stream). Before the request's send
+/// returns, those bytes are split into lines and routed exactly as the
+/// reader thread of a child or TCP driver routes them. While the request is
+/// still unanswered (blank lines, a partial line, a stale id ignored after
+/// a fault) the function is called again with `None` ("anything more?");
+/// returning `Some` of no bytes means silence, and the request then waits
+/// for its timeout like one sent to a real driver that does not answer.
+/// After a hang-up the link is closed ([`JsonLinesError::Exited`]); a
+/// [`JsonLinesArm::reset`] starts a new session with the same function.
+#[derive(Clone)]
+pub struct InMemoryDriver(Arc<Mutex<DriverFn>>);
+
+type DriverFn = Box<dyn FnMut(Option<&[u8]>) -> Option<Vec<u8>> + Send>;
+
+impl InMemoryDriver {
+    /// Wraps a driver function (see the type's docs for the contract).
+    pub fn new(f: impl FnMut(Option<&[u8]>) -> Option<Vec<u8>> + Send + 'static) -> Self {
+        InMemoryDriver(Arc::new(Mutex::new(Box::new(f))))
+    }
+}
+
+impl std::fmt::Debug for InMemoryDriver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "InMemoryDriver({:p})", Arc::as_ptr(&self.0))
+    }
+}
+
+/// Two drivers are equal when they are the same function (clones of one
+/// [`InMemoryDriver`]).
+impl PartialEq for InMemoryDriver {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+impl Eq for InMemoryDriver {}
 
 impl std::fmt::Display for Transport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -158,6 +206,7 @@ impl std::fmt::Display for Transport {
                 Ok(())
             }
             Transport::Tcp { addr } => write!(f, "tcp://{addr}"),
+            Transport::InMemory(_) => write!(f, "in-memory driver"),
         }
     }
 }
@@ -462,34 +511,115 @@ fn read_line<R: BufRead>(r: &mut R, buf: &mut Vec<u8>) -> std::io::Result<Option
 fn reader_loop(stream: impl Read, router: Arc<Router>) {
     let mut r = BufReader::new(stream);
     let mut buf = Vec::new();
-    loop {
-        match read_line(&mut r, &mut buf) {
-            Ok(None) => {
-                router.fault_all(Fault::Closed { read_error: None });
-                return;
-            }
-            Err(e) => {
-                router.fault_all(Fault::Closed {
-                    read_error: Some(e.to_string()),
+    while route(&router, read_line(&mut r, &mut buf), &buf) {}
+}
+
+/// Routes what one [`read_line`] call returned (the line in `buf`) to the
+/// requests in flight; `false` at the end of the stream. The reader thread
+/// of a child or TCP driver and the in-memory driver both route this way.
+fn route(router: &Router, read: std::io::Result<Option<bool>>, buf: &[u8]) -> bool {
+    match read {
+        Ok(None) => {
+            router.fault_all(Fault::Closed { read_error: None });
+            false
+        }
+        Err(e) => {
+            router.fault_all(Fault::Closed {
+                read_error: Some(e.to_string()),
+            });
+            false
+        }
+        Ok(Some(true)) => {
+            if lock(&router.fault).is_none() {
+                router.fault_all(Fault::Malformed {
+                    line: String::from_utf8_lossy(buf).into_owned(),
+                    reason: format!("line longer than {MAX_LINE_BYTES} bytes"),
                 });
-                return;
             }
-            Ok(Some(true)) => {
-                if lock(&router.fault).is_none() {
-                    router.fault_all(Fault::Malformed {
-                        line: String::from_utf8_lossy(&buf).into_owned(),
-                        reason: format!("line longer than {MAX_LINE_BYTES} bytes"),
-                    });
-                }
+            true
+        }
+        Ok(Some(false)) => {
+            if !buf.iter().all(|b| b.is_ascii_whitespace()) {
+                router.deliver(buf);
             }
-            Ok(Some(false)) => {
-                if buf.iter().all(|b| b.is_ascii_whitespace()) {
-                    continue;
+            true
+        }
+    }
+}
+
+/// The bridge's end of an in-memory link: calls the driver function and
+/// routes its output (see [`InMemoryDriver`]).
+struct InMemoryLink {
+    driver: InMemoryDriver,
+    router: Arc<Router>,
+    /// Driver output not yet routed: the start of a line without its `\n`.
+    partial: Vec<u8>,
+    hung_up: bool,
+}
+
+impl InMemoryLink {
+    /// Routes every complete line of `bytes` (after what is left over).
+    fn feed(&mut self, bytes: &[u8]) {
+        self.partial.extend_from_slice(bytes);
+        let Some(end) = self.partial.iter().rposition(|b| *b == b'\n') else {
+            return;
+        };
+        let rest = self.partial.split_off(end + 1);
+        let complete = std::mem::replace(&mut self.partial, rest);
+        let mut r: &[u8] = &complete;
+        let mut buf = Vec::new();
+        loop {
+            match read_line(&mut r, &mut buf) {
+                Ok(None) => return,
+                read => {
+                    route(&self.router, read, &buf);
                 }
-                router.deliver(&buf);
             }
         }
     }
+
+    /// The end of the driver's output: the last partial line, then the end
+    /// of the stream, routed like a reader thread's.
+    fn hang_up(&mut self) {
+        self.hung_up = true;
+        let last = std::mem::take(&mut self.partial);
+        let mut r: &[u8] = &last;
+        let mut buf = Vec::new();
+        while route(&self.router, read_line(&mut r, &mut buf), &buf) {}
+    }
+
+    /// Sends request `id` (`line` without its `\n`) and routes the driver's
+    /// output until the request is answered (or faulted), the driver falls
+    /// silent or it hangs up.
+    fn send(&mut self, line: &[u8], id: u64) -> std::io::Result<()> {
+        if self.hung_up {
+            return Err(std::io::ErrorKind::BrokenPipe.into());
+        }
+        let driver = self.driver.0.clone();
+        let mut f = lock(&driver);
+        let mut input = Some(line);
+        loop {
+            match f(input.take()) {
+                None => {
+                    self.hang_up();
+                    return Ok(());
+                }
+                Some(out) if out.is_empty() => return Ok(()),
+                Some(out) => self.feed(&out),
+            }
+            if !lock(&self.router.pending).contains_key(&id) {
+                return Ok(());
+            }
+        }
+    }
+}
+
+/// Where requests go.
+enum Writer {
+    /// A child's stdin or a socket.
+    Stream(Box<dyn Write + Send>),
+    /// An in-memory driver.
+    InMemory(InMemoryLink),
 }
 
 /// What the driver said in `hello`.
@@ -507,7 +637,7 @@ pub struct DriverInfo {
 
 /// One connection (one driver process or TCP connection).
 struct Link {
-    writer: Mutex<Option<Box<dyn Write + Send>>>,
+    writer: Mutex<Option<Writer>>,
     router: Arc<Router>,
     child: Option<Mutex<Child>>,
     tcp: Option<TcpStream>,
@@ -579,7 +709,7 @@ impl Link {
                     done.store(true, Ordering::Release);
                 });
                 Ok(Link {
-                    writer: Mutex::new(Some(Box::new(stdin))),
+                    writer: Mutex::new(Some(Writer::Stream(Box::new(stdin)))),
                     router,
                     child: Some(Mutex::new(child)),
                     tcp: None,
@@ -613,7 +743,7 @@ impl Link {
                 let r = router.clone();
                 std::thread::spawn(move || reader_loop(reader, r));
                 Ok(Link {
-                    writer: Mutex::new(Some(Box::new(writer))),
+                    writer: Mutex::new(Some(Writer::Stream(Box::new(writer)))),
                     router,
                     child: None,
                     tcp: Some(stream),
@@ -624,6 +754,22 @@ impl Link {
                     info: None,
                 })
             }
+            Transport::InMemory(driver) => Ok(Link {
+                writer: Mutex::new(Some(Writer::InMemory(InMemoryLink {
+                    driver: driver.clone(),
+                    router: router.clone(),
+                    partial: Vec::new(),
+                    hung_up: false,
+                }))),
+                router,
+                child: None,
+                tcp: None,
+                stderr_tail,
+                stderr_done,
+                next_id: AtomicU64::new(1),
+                latched: Mutex::new(None),
+                info: None,
+            }),
         }
     }
 
@@ -706,7 +852,8 @@ impl Link {
         let sent = {
             let mut w = lock(&self.writer);
             match w.as_mut() {
-                Some(w) => w.write_all(line.as_bytes()).and_then(|_| w.flush()),
+                Some(Writer::Stream(w)) => w.write_all(line.as_bytes()).and_then(|_| w.flush()),
+                Some(Writer::InMemory(m)) => m.send(line.trim_end().as_bytes(), id),
                 None => Err(std::io::Error::other("link closed")),
             }
         };
@@ -1465,6 +1612,70 @@ mod tests {
         assert_eq!(read_line(&mut r, &mut buf).unwrap(), Some(false));
         assert_eq!(buf, b"{\"id\":2}");
         assert_eq!(read_line(&mut r, &mut buf).unwrap(), None);
+    }
+
+    /// A scripted in-memory driver: answers each request with the next
+    /// script line (`@ID` = the request's id), hangs up when it runs out.
+    fn scripted(lines: &[&str]) -> (InMemoryDriver, Arc<Mutex<Vec<Value>>>) {
+        let sent = Arc::new(Mutex::new(Vec::new()));
+        let log = sent.clone();
+        let mut script: VecDeque<String> = lines.iter().map(|l| l.to_string()).collect();
+        let mut last = 0;
+        let driver = InMemoryDriver::new(move |req| {
+            if let Some(req) = req {
+                let v: Value = serde_json::from_slice(req).unwrap();
+                last = v["id"].as_u64().unwrap();
+                lock(&log).push(v);
+            }
+            script
+                .pop_front()
+                .map(|l| l.replace("@ID", &last.to_string()).into_bytes())
+        });
+        (driver, sent)
+    }
+
+    const HELLO: &str = r#"{"id":@ID,"ok":true,"protocol":1,"driver":"mem","workspace":{"min_m":[-0.8,-0.8,0.0],"max_m":[0.8,0.8,1.2],"table_height_m":0.0,"min_height_above_table_m":0.005,"max_speed_m_s":0.25,"max_force_n":40.0}}"#;
+
+    #[test]
+    fn in_memory_driver_routes_like_a_stream() {
+        // Blank lines and a reply split over two writes are fine; the reply
+        // to `open` is matched by id.
+        // The hello reply comes in two pieces: the line, then its end.
+        let (d, sent) = scripted(&[HELLO, "\n", "\n", "{\"id\":@ID,", "\"ok\":true}\n"]);
+        let arm = JsonLinesArm::connect(JsonLinesArmConfig::new(Transport::InMemory(d))).unwrap();
+        assert_eq!(arm.driver_info().unwrap().name, "mem");
+        arm.execute(&ArmCommand::Open).unwrap();
+        let ops: Vec<_> = lock(&sent).iter().map(|v| v["op"].clone()).collect();
+        assert_eq!(ops, [json!("hello"), json!("open")]);
+        // The script has run out: the driver hangs up.
+        let e = arm.execute(&ArmCommand::Open).unwrap_err();
+        assert!(
+            matches!(
+                e.downcast_backend::<JsonLinesError>(),
+                Some(JsonLinesError::Exited { .. })
+            ),
+            "{e}"
+        );
+        assert!(arm.latched().is_some());
+
+        // A wrong id is refused, and the stop that follows is answered.
+        let hello = format!("{HELLO}\n");
+        let (d, sent) = scripted(&[
+            &hello,
+            "{\"id\":99,\"ok\":true}\n",
+            "{\"id\":@ID,\"ok\":true}\n",
+        ]);
+        let arm = JsonLinesArm::connect(JsonLinesArmConfig::new(Transport::InMemory(d))).unwrap();
+        let e = arm.execute(&ArmCommand::Open).unwrap_err();
+        assert!(
+            matches!(
+                e.downcast_backend::<JsonLinesError>(),
+                Some(JsonLinesError::WrongId { got: 99, .. })
+            ),
+            "{e}"
+        );
+        let ops: Vec<_> = lock(&sent).iter().map(|v| v["op"].clone()).collect();
+        assert_eq!(ops, [json!("hello"), json!("open"), json!("stop")]);
     }
 
     #[test]
