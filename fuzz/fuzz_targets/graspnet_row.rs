@@ -80,7 +80,10 @@ fuzz_target!(|data: &[u8]| {
     let diff = (decoded - input).abs().max();
     // Finding of this target (fuzz/regressions/graspnet_row/half_turn_decoded_wrong.bin,
     // fixed in grasp.rs): half turns used to decode to a wrong rotation.
-    assert!(diff < 1e-2, "decoded rotation is {diff} from the row's matrix:\n{input}\n{decoded}");
+    assert!(
+        diff < 1e-2,
+        "decoded rotation is {diff} from the row's matrix:\n{input}\n{decoded}"
+    );
     let again = g.to_graspnet(id);
     let (g2, id2) = Grasp::from_graspnet(&again).expect("an encoded grasp decodes");
     assert_eq!(id2.to_bits(), id.to_bits());

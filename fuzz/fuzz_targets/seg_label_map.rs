@@ -20,10 +20,21 @@ use libfuzzer_sys::fuzz_target;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
+/// The folder the two files are written to: in memory (`/dev/shm`) where
+/// there is one. On a disk file system the rewrite of the same two files
+/// per input costs milliseconds (ext4 flushes a file that is truncated and
+/// written again on close), which made this target ~50× slower than the
+/// parsing it tests.
 fn scratch() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("langgrasp-fuzz-seg-{}", std::process::id()));
+        let shm = PathBuf::from("/dev/shm");
+        let base = if shm.is_dir() {
+            shm
+        } else {
+            std::env::temp_dir()
+        };
+        let d = base.join(format!("langgrasp-fuzz-seg-{}", std::process::id()));
         std::fs::create_dir_all(&d).expect("scratch dir");
         d
     })
