@@ -28,9 +28,36 @@ fn grasp_strategy() -> impl Strategy<Value = Grasp> {
         })
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+/// The angle between two parallel-jaw grasps computed from the rotation
+/// matrices (independent of `grasp_angle`): `acos((tr(R₁ᵀ R₂) − 1) / 2)`,
+/// the smaller of the two for `R₂` and `R₂` turned half a turn about its
+/// approach axis (`z`).
+fn matrix_angle(a: &Grasp, b: &Grasp) -> f32 {
+    let ra = a
+        .pose
+        .rotation
+        .to_rotation_matrix()
+        .into_inner()
+        .cast::<f64>();
+    let rb = b
+        .pose
+        .rotation
+        .to_rotation_matrix()
+        .into_inner()
+        .cast::<f64>();
+    let flip = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(-1.0, -1.0, 1.0));
+    let angle = |m: nalgebra::Matrix3<f64>| ((m.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+    angle(ra.transpose() * rb).min(angle(ra.transpose() * rb * flip)) as f32
+}
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(1000))]
+
+    /// No two grasps kept are closer than both thresholds (centre distance
+    /// and orientation angle, the angle recomputed from the matrices here);
+    /// the input order is kept, the best grasp is always kept, at most
+    /// `max` come out, and below the cap everything dropped duplicates a
+    /// kept grasp.
     #[test]
     fn no_two_outputs_are_duplicates(
         grasps in prop::collection::vec(grasp_strategy(), 0..60),
@@ -45,7 +72,14 @@ proptest! {
                 let d = (kept[i].center() - kept[j].center()).norm();
                 let a = grasp_angle(&kept[i], &kept[j]);
                 prop_assert!(d >= dist || a >= angle, "kept {i},{j}: {d} m, {a} rad");
+                // The same with the independent angle (to float noise).
+                let m = matrix_angle(&kept[i], &kept[j]);
+                prop_assert!((m - a).abs() < 2e-3, "grasp_angle {a} vs matrix angle {m}");
+                prop_assert!(d >= dist || m >= angle - 2e-3, "kept {i},{j}: {d} m, {m} rad");
             }
+        }
+        if let Some(first) = grasps.first() {
+            prop_assert_eq!(&kept[0], first, "the best grasp was dropped");
         }
         // order is kept and everything dropped before the cap is a duplicate of a kept one
         let mut it = grasps.iter();

@@ -164,7 +164,9 @@ fn voxel_bad_input_and_empty() {
     assert!(d.is_empty() && d.colors == Some(vec![]));
 }
 
-fn voxel_reference(c: &PointCloud, v: f32) -> Vec<Point3<f32>> {
+/// The voxel definition computed directly: every occupied voxel (grid
+/// anchored at the cloud's minimum) with the centroid of its points.
+fn voxel_reference(c: &PointCloud, v: f32) -> HashMap<[i64; 3], Point3<f32>> {
     let (lo, _) = c.bounds().unwrap();
     let mut map: HashMap<[i64; 3], (Vector3<f64>, usize)> = HashMap::new();
     for p in &c.points {
@@ -174,36 +176,40 @@ fn voxel_reference(c: &PointCloud, v: f32) -> Vec<Point3<f32>> {
         e.0 += p.coords.cast::<f64>();
         e.1 += 1;
     }
-    let mut out: Vec<Point3<f32>> = map
-        .values()
-        .map(|(s, n)| Point3::from((s / *n as f64).cast::<f32>()))
-        .collect();
-    out.sort_by(|a, b| {
-        a.coords
-            .as_slice()
-            .partial_cmp(b.coords.as_slice())
-            .unwrap()
-    });
-    out
+    map.into_iter()
+        .map(|(k, (s, n))| (k, Point3::from((s / n as f64).cast::<f32>())))
+        .collect()
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
 
-    /// Dense-grid and hash-map paths both agree with a direct hash-map reference.
+    /// One point per occupied voxel: the output has exactly as many points
+    /// as there are occupied voxels, and they pair off one to one with the
+    /// voxels (each output point is the centroid of a different occupied
+    /// voxel, to 1e-5 m). The spreads exercise the dense-grid path (small
+    /// clouds) and the hash paths (clouds spanning many cells).
     #[test]
-    fn voxel_matches_reference(seed in any::<u64>(), n in 1usize..400, spread in prop::sample::select(vec![0.05f32, 3.0, 400.0]), v in 0.004f32..0.05) {
+    fn voxel_keeps_one_point_per_occupied_voxel(seed in any::<u64>(), n in 1usize..400, spread in prop::sample::select(vec![0.05f32, 3.0, 400.0]), v in 0.004f32..0.05) {
         let mut r = Lcg(seed);
         let pts: Vec<Point3<f32>> = (0..n)
             .map(|_| Point3::new(r.next() * spread, r.next() * spread, r.next() * 0.1))
             .collect();
         let c = PointCloud::from_points(pts);
-        let mut got = voxel_downsample(&c, v).unwrap().points;
-        got.sort_by(|a, b| a.coords.as_slice().partial_cmp(b.coords.as_slice()).unwrap());
-        let want = voxel_reference(&c, v);
-        prop_assert_eq!(got.len(), want.len());
-        for (a, b) in got.iter().zip(&want) {
-            prop_assert!((a - b).norm() < 1e-5);
+        let got = voxel_downsample(&c, v).unwrap().points;
+        let want: Vec<([i64; 3], Point3<f32>)> = voxel_reference(&c, v).into_iter().collect();
+        prop_assert_eq!(got.len(), want.len(), "points vs occupied voxels");
+        let mut taken = vec![false; want.len()];
+        for p in &got {
+            let (i, d) = want
+                .iter()
+                .enumerate()
+                .map(|(i, (_, q))| (i, (p - q).norm()))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            prop_assert!(d < 1e-5, "{p:?} is {d} m from the nearest voxel centroid");
+            prop_assert!(!taken[i], "two points for voxel {:?}", want[i].0);
+            taken[i] = true;
         }
     }
 }

@@ -178,39 +178,128 @@ fn element_strategy(max_k: u32) -> impl Strategy<Value = StructuringElement> {
     })
 }
 
+/// Eq. (0) written out from the kernel matrix (OpenCV's layout, checked
+/// against `cv2.getStructuringElement` above), independent of the crate's
+/// own reference: `out(u, v) = max over M[i][j] = 1 of in(u + j - r, v + i - r)`.
+fn naive_dilate(mask: &Mask, se: &StructuringElement) -> Mask {
+    let k = se.size() as i64;
+    let r = k / 2;
+    let m = se.to_matrix();
+    let (w, h) = (i64::from(mask.width()), i64::from(mask.height()));
+    Mask::from_fn(mask.width(), mask.height(), |u, v| {
+        (0..k).any(|i| {
+            (0..k).any(|j| {
+                let (x, y) = (i64::from(u) + j - r, i64::from(v) + i - r);
+                m[(i * k + j) as usize] == 1
+                    && (0..w).contains(&x)
+                    && (0..h).contains(&y)
+                    && mask.get(x as u32, y as u32)
+            })
+        })
+    })
+}
+
+/// `a ⊆ b`, pixel by pixel.
+fn subset(a: &Mask, b: &Mask) -> bool {
+    a.data().iter().zip(b.data()).all(|(&x, &y)| x <= y)
+}
+
+fn shape(ellipse: bool) -> KernelShape {
+    if ellipse {
+        KernelShape::Ellipse
+    } else {
+        KernelShape::Square
+    }
+}
+
+// 1,000 cases each; masks of at most 40 × 30 pixels keep the naive
+// references (O(w · h · k²)) to a few seconds in the dev profile.
 proptest! {
     #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
 
-    /// The main property: the fast path equals eq. (0) computed naively.
+    /// The main property: the fast path equals eq. (0) computed naively,
+    /// both by the crate's reference and by the kernel matrix.
     #[test]
     fn dilation_equals_naive(mask in mask_strategy(28, 22), se in element_strategy(21)) {
         let fast = dilate(&mask, &se);
         let slow = dilate_reference(&mask, &se);
         prop_assert_eq!(&fast, &slow);
+        prop_assert_eq!(&fast, &naive_dilate(&mask, &se));
         let runs = dilate_runs(&mask, &se);
         prop_assert_eq!(runs.count(), slow.count());
         prop_assert_eq!(runs.to_mask(), slow);
         prop_assert_eq!(fast_bbox(&mask), mask.bbox());
     }
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
 
     /// Large kernels (up to 61 and past the image size) on small masks.
     #[test]
     fn large_kernels_equal_naive(mask in mask_strategy(40, 30), se in element_strategy(61)) {
-        prop_assert_eq!(dilate(&mask, &se), dilate_reference(&mask, &se));
+        let fast = dilate(&mask, &se);
+        prop_assert_eq!(&fast, &dilate_reference(&mask, &se));
+        prop_assert_eq!(&fast, &naive_dilate(&mask, &se));
     }
 
-    /// Dilation is extensive and monotone in the kernel size.
+    /// Dilation is extensive (`A ⊆ δ(A)`), monotone in the mask
+    /// (`A ⊆ B ⇒ δ(A) ⊆ δ(B)`) and monotone in the kernel size for the same
+    /// shape (`δ_k(A) ⊆ δ_{k+2}(A)`).
     #[test]
-    fn extensive_and_monotone(mask in mask_strategy(30, 30), r in 0u32..10, ellipse in any::<bool>()) {
-        let shape = if ellipse { KernelShape::Ellipse } else { KernelShape::Square };
-        let small = dilate(&mask, &StructuringElement::new(shape, 2 * r + 1).unwrap());
-        let big = dilate(&mask, &StructuringElement::new(shape, 2 * r + 3).unwrap());
-        for (i, ((&m, &s), &b)) in mask.data().iter().zip(small.data()).zip(big.data()).enumerate() {
-            prop_assert!(s >= m && b >= s, "pixel {}", i);
+    fn extensive_and_monotone(
+        mask in mask_strategy(30, 30),
+        extra in mask_strategy(30, 30),
+        r in 0u32..10,
+        ellipse in any::<bool>(),
+    ) {
+        let se = StructuringElement::new(shape(ellipse), 2 * r + 1).unwrap();
+        let bigger_se = StructuringElement::new(shape(ellipse), 2 * r + 3).unwrap();
+        // B = A ∪ (extra, cropped / padded to A's size).
+        let b = Mask::from_fn(mask.width(), mask.height(), |u, v| {
+            mask.get(u, v) || (u < extra.width() && v < extra.height() && extra.get(u, v))
+        });
+        let da = dilate(&mask, &se);
+        prop_assert!(subset(&mask, &da), "not extensive");
+        prop_assert!(subset(&da, &dilate(&b, &se)), "not monotone in the mask");
+        prop_assert!(subset(&da, &dilate(&mask, &bigger_se)), "not monotone in the kernel");
+    }
+
+    /// Idempotent exactly where it should be: the 1 × 1 element is the
+    /// identity; the empty and the full mask are fixed points of every
+    /// element; any other element grows a lone pixel again on a second
+    /// pass (dilation is not idempotent in general); and two passes of a
+    /// `k × k` square are one pass of the `(2k − 1) × (2k − 1)` square.
+    #[test]
+    fn idempotent_where_it_should_be(
+        mask in mask_strategy(30, 24),
+        r in 0u32..8,
+        ellipse in any::<bool>(),
+    ) {
+        let (w, h) = (mask.width(), mask.height());
+        let se = StructuringElement::new(shape(ellipse), 2 * r + 1).unwrap();
+        let once = dilate(&mask, &se);
+        let twice = dilate(&once, &se);
+        prop_assert!(subset(&once, &twice));
+        if r == 0 {
+            prop_assert_eq!(&once, &mask);
+            prop_assert_eq!(&twice, &once);
+        }
+        for fixed in [Mask::new(w, h), Mask::from_fn(w, h, |_, _| true)] {
+            let d = dilate(&fixed, &se);
+            prop_assert_eq!(&d, &fixed);
+            prop_assert_eq!(&dilate(&d, &se), &d);
+        }
+        // A lone pixel in the middle of a (4r + 3)-square image: the second
+        // pass reaches pixels 2r away, the first only r.
+        if r > 0 {
+            let n = 4 * r + 3;
+            let c = 2 * r + 1;
+            let dot = Mask::from_fn(n, n, |u, v| (u, v) == (c, c));
+            let d1 = dilate(&dot, &se);
+            let d2 = dilate(&d1, &se);
+            prop_assert!(d2.count() > d1.count(), "a second pass did not grow a dot");
+            prop_assert!(!d1.get(c + 2 * r, c) && d2.get(c + 2 * r, c));
+        }
+        if !ellipse {
+            let double = StructuringElement::new(KernelShape::Square, 4 * r + 1).unwrap();
+            prop_assert_eq!(&twice, &dilate(&mask, &double));
         }
     }
 }
