@@ -529,7 +529,20 @@ fn e2e_trial(config: &Config, case: &BenchCase, seed: u64) -> Result<E2eTrial> {
         };
         if !ok {
             world_ok = false;
-            why.get_or_insert_with(|| format!("{} of {obj} did not end where asked", step.action));
+            let ended = events.iter().rev().find_map(|e| match e {
+                WorldEvent::Placed(p) if &p.object == obj => Some(match &p.inside {
+                    Some(c) => format!("in the {c}"),
+                    None => format!("on the {}", p.support),
+                }),
+                _ => None,
+            });
+            why.get_or_insert_with(|| {
+                format!(
+                    "{} of {obj} did not end where asked ({})",
+                    step.action,
+                    ended.as_deref().unwrap_or("not placed")
+                )
+            });
         }
     }
     trial.success = report.success() && world_ok && trial.pcl && trial.gpd;

@@ -36,6 +36,7 @@ pub mod labels;
 pub mod localize;
 pub mod mask;
 pub mod pipeline;
+pub(crate) mod placing;
 pub mod plan;
 pub mod reference;
 pub mod segment;

@@ -25,9 +25,10 @@ use crate::error::{Error, Result, Stage};
 use crate::grasp::{Grasp, GraspTarget};
 use crate::intent::IntentParser;
 use crate::localize::{Localization, Localizer};
+use crate::placing::{HeightMap, PlaceArea, plan_release};
 use crate::plan::{Action, Destination, Plan, Step, Target};
 use crate::segment::{PartSegmenter, Segment, SegmentQuery};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Where the named places of a plan are, in the world frame (metres).
@@ -366,6 +367,8 @@ struct Held {
     object_centroid_world: Point3<f32>,
     /// Height of the object's centroid above its lowest point.
     centroid_height_m: f32,
+    /// What was seen of the object's shape, for choosing a free release spot.
+    shape: Option<crate::placing::ItemShape>,
 }
 
 fn fail(stage: Stage, error: Error) -> StepFailure {
@@ -669,7 +672,7 @@ impl LangGrasp {
             return Err(fail(Stage::Safety, v));
         }
         // Remember the whole object's extent for placing / handing over.
-        let (centroid_world, centroid_height_m) =
+        let (centroid_world, centroid_height_m, shape) =
             self.object_extent(&frame, &step.target, &det, &cam_to_world);
         // Execute the best safe grasp; a grasp that closed without holding
         // the item (slipped, missed, wrong part: what a gripper's width
@@ -711,6 +714,7 @@ impl LangGrasp {
             grasp_world: grasp_world.clone(),
             object_centroid_world: centroid_world,
             centroid_height_m,
+            shape,
         });
         let chosen_grasp = grasps[idx].clone();
         let mut alternatives = vec![chosen_grasp.clone()];
@@ -731,15 +735,16 @@ impl LangGrasp {
         })
     }
 
-    /// World centroid of the whole object and its height above the object's
-    /// lowest point (from the part's region when the whole object is not found).
+    /// World centroid of the whole object, its height above the surface it
+    /// stands on, and its seen shape (from the part's region when the whole
+    /// object is not found).
     fn object_extent(
         &self,
         frame: &RgbdFrame,
         target: &Target,
         det: &Detection,
         cam_to_world: &Isometry3<f32>,
-    ) -> (Point3<f32>, f32) {
+    ) -> (Point3<f32>, f32, Option<crate::placing::ItemShape>) {
         let whole = if target.part.is_some() && !det.segment.part_fallback {
             self.segmenter
                 .segment(frame, &SegmentQuery::object(target.object.clone()))
@@ -752,12 +757,15 @@ impl LangGrasp {
         let loc = whole.as_ref().unwrap_or(&det.localization);
         let pts = target_points_world(loc, cam_to_world);
         if pts.is_empty() {
-            return (Point3::from(cam_to_world.translation.vector), 0.0);
+            return (Point3::from(cam_to_world.translation.vector), 0.0, None);
         }
         let n = pts.len() as f32;
         let c = Point3::from(pts.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n);
         let min_z = pts.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
-        (c, (c.z - min_z).max(0.0))
+        let support_z = support_height(loc, &pts, cam_to_world);
+        let bottom = support_z.map_or(min_z, |s| s.min(min_z));
+        let shape = crate::placing::ItemShape::from_points(&pts, support_z);
+        (c, (c.z - bottom).max(0.0), shape)
     }
 
     fn release_step(
@@ -786,6 +794,7 @@ impl LangGrasp {
         }
         let depth_m = h.grasp_world.depth_m;
         let mut detection = None;
+        let mut place_frame = None;
         let (cmd, pose) = match (step.action, &step.destination) {
             (Action::Handover, _) => {
                 let user = Point3::from(self.config.places.user_m);
@@ -801,14 +810,20 @@ impl LangGrasp {
                 )
             }
             (Action::Place, Some(dest)) => {
-                let spot = match dest {
+                let (spot, area) = match dest {
                     Destination::Place {
                         place: Place::Table,
-                    } => Point3::from(self.config.places.table_m),
+                    } => {
+                        let spot = Point3::from(self.config.places.table_m);
+                        (spot, PlaceArea::around(&spot, SURFACE_PLACE_HALF_M))
+                    }
                     Destination::Place {
                         place: Place::Cabinet,
                     } => match self.config.places.cabinet_m {
-                        Some(c) => Point3::from(c),
+                        Some(c) => {
+                            let spot = Point3::from(c);
+                            (spot, PlaceArea::around(&spot, SURFACE_PLACE_HALF_M))
+                        }
                         None => {
                             return Err(fail(
                                 Stage::Validate,
@@ -834,11 +849,25 @@ impl LangGrasp {
                         };
                         let det = self.locate(step.step, &frame, &target)?;
                         let spot = container_spot(&det, &frame.camera_to_world);
+                        let pts = target_points_world(&det.localization, &frame.camera_to_world);
                         detection = Some(det);
-                        spot
+                        let area = PlaceArea::container(&pts, CONTAINER_INSET_M)
+                            .unwrap_or_else(|| PlaceArea::around(&spot, 0.0));
+                        place_frame = Some(frame);
+                        (spot, area)
                     }
                 };
-                let pose = place_pose(&h, &spot, self.config.place_clearance_m);
+                let frame = match place_frame.take() {
+                    Some(f) => Some(f),
+                    // A fresh look at the table or shelf, to find a free spot;
+                    // without a frame the configured spot is used as it is.
+                    None => camera.capture().ok(),
+                };
+                let planned = frame
+                    .as_ref()
+                    .and_then(|f| plan_release_on(&h, f, &area, self.config.place_clearance_m));
+                let pose =
+                    planned.unwrap_or_else(|| place_pose(&h, &spot, self.config.place_clearance_m));
                 (
                     ArmCommand::Place {
                         pose,
@@ -886,6 +915,103 @@ impl LangGrasp {
             arm: Some(report),
         })
     }
+}
+
+/// Half-side of the square searched for a free spot around a configured
+/// table or shelf place, metres.
+const SURFACE_PLACE_HALF_M: f32 = 0.12;
+/// How far inside a container's seen outline the held item's centre must
+/// stay, metres.
+const CONTAINER_INSET_M: f32 = 0.02;
+/// Height above a destination's floor up to which seen points count as
+/// obstacles (higher ones are a shelf above, not in the way of a drop).
+const PLACE_REACH_M: f32 = 0.25;
+/// Cell size of the release height map, metres.
+const PLACE_CELL_M: f32 = 0.01;
+
+/// Plans a release of the held item `h` over `area`, looking at `frame`
+/// (see [`crate::placing`]). `None` when nothing is known of the item's
+/// shape or no spot was found: the caller falls back to the area's centre.
+fn plan_release_on(
+    h: &Held,
+    frame: &RgbdFrame,
+    area: &PlaceArea,
+    clearance_m: f32,
+) -> Option<Isometry3<f32>> {
+    let shape = h.shape.as_ref()?;
+    let reach = shape
+        .footprint
+        .iter()
+        .map(|p| (p - shape.centre).norm())
+        .fold(0.0f32, f32::max)
+        + 0.05;
+    let lo = area.lo - Vector2::repeat(reach);
+    let hi = area.hi + Vector2::repeat(reach);
+    let map = HeightMap::from_frame(
+        frame,
+        lo,
+        hi,
+        area.floor_z - 0.01,
+        area.floor_z + PLACE_REACH_M,
+        PLACE_CELL_M,
+    );
+    let g = &h.grasp_world;
+    let half = 0.5 * g.width_m;
+    let tips: Vec<Point3<f32>> = [-half, half]
+        .iter()
+        .map(|s| g.center() + g.closing_axis() * *s + g.approach() * g.depth_m)
+        .collect();
+    plan_release(shape, &g.pose, &tips, area, &map, clearance_m, PLACE_CELL_M)
+        .map(|r| r.gripper_pose)
+}
+
+/// Height of the surface under the object seen as `pts` (world frame): the
+/// median height of the localization's context points that lie within
+/// 3 cm of the object's horizontal outline and below its lowest seen
+/// point. `None` when fewer than 10 such points were seen.
+fn support_height(
+    loc: &Localization,
+    pts: &[Point3<f32>],
+    cam_to_world: &Isometry3<f32>,
+) -> Option<f32> {
+    let target = loc.target.as_ref()?;
+    let (mut lo, mut hi) = (
+        Vector2::repeat(f32::INFINITY),
+        Vector2::repeat(f32::NEG_INFINITY),
+    );
+    let mut min_z = f32::INFINITY;
+    for p in pts {
+        lo = lo.inf(&p.xy().coords);
+        hi = hi.sup(&p.xy().coords);
+        min_z = min_z.min(p.z);
+    }
+    let margin = Vector2::repeat(0.03);
+    let (lo, hi) = (lo - margin, hi + margin);
+    let mut on_target = vec![false; loc.region.points.len()];
+    for &i in target {
+        if let Some(t) = on_target.get_mut(i as usize) {
+            *t = true;
+        }
+    }
+    let mut zs: Vec<f32> = loc
+        .region
+        .points
+        .iter()
+        .zip(&on_target)
+        .filter(|(_, t)| !**t)
+        .map(|(p, _)| cam_to_world * p)
+        .filter(|p| {
+            p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y && p.z <= min_z + 0.005
+        })
+        .map(|p| p.z)
+        .filter(|z| z.is_finite() && *z > min_z - 0.10)
+        .collect();
+    if zs.len() < 10 {
+        return None;
+    }
+    let mid = zs.len() / 2;
+    let (_, m, _) = zs.select_nth_unstable_by(mid, f32::total_cmp);
+    Some(*m)
 }
 
 /// The target points of a localization, in the world frame.

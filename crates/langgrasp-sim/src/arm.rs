@@ -20,7 +20,7 @@ use crate::convert;
 use crate::judge::{self, GraspOutcome};
 use crate::world::{
     BodyKind, Geometry, HandoverRecord, HeldObject, ObjectStatus, PlaceRecord, SimWorld,
-    WorldEvent, WorldState, first_intersection, inside, settle,
+    WorldEvent, WorldState, first_intersection, inside, over_footprint, settle,
 };
 use langgrasp_core::{
     ArmBackend, ArmCommand, ArmFailure, ArmReport, Error, Gripper, Result, Workspace,
@@ -230,6 +230,26 @@ impl SimArm {
             BodyKind::Object(c) if s.models[c].info().accepts_items && inside(body, &mid) => {
                 Some(body.name.clone())
             }
+            // Resting on an item that is itself in a container (a marker on
+            // the pen already in the mug): in that container too, when its
+            // centre is over the container's footprint.
+            BodyKind::Object(c) => s
+                .events
+                .iter()
+                .rev()
+                .find_map(|e| match e {
+                    WorldEvent::Placed(p) if p.instance == c => {
+                        Some(p.inside.clone().unwrap_or_else(|| p.support.clone()))
+                    }
+                    _ => None,
+                })
+                .filter(|host| {
+                    geo.bodies.iter().any(|b| {
+                        matches!(b.kind, BodyKind::Object(h) if s.models[h].info().accepts_items)
+                            && b.name == *host
+                            && over_footprint(b, &mid)
+                    })
+                }),
             _ => None,
         };
         let record = PlaceRecord {

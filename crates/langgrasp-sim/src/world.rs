@@ -577,7 +577,13 @@ pub(crate) fn settle(
     Ok((p, support))
 }
 
-/// Whether `inner` (model at pose) rests inside container body `outer`:
+/// Whether point `p` is over the horizontal footprint of `geo_body`.
+pub(crate) fn over_footprint(geo_body: &Body, p: &Point3<f32>) -> bool {
+    let a = &geo_body.aabb;
+    p.x > a.mins.x && p.x < a.maxs.x && p.y > a.mins.y && p.y < a.maxs.y
+}
+
+/// Whether an item with centre `p` rests inside container body `geo_body`:
 /// its centre within the container's footprint and below the container's rim.
 pub(crate) fn inside(geo_body: &Body, p: &Point3<f32>) -> bool {
     let a = &geo_body.aabb;

@@ -1,0 +1,578 @@
+//! Where to release a held item: a free spot on the destination.
+//!
+//! A place step names a destination (the table, the cabinet, or a container
+//! such as a basket or a plate). Releasing at its centre fails as soon as
+//! something is already there — the banana put on the plate a step before,
+//! a basket's handle arching over its middle. The planner here looks before
+//! it lets go:
+//!
+//! 1. **Height map.** Every depth pixel of a fresh frame is deprojected,
+//!    moved to the world frame and binned into a grid of `cell_m` cells over
+//!    the destination area, keeping the highest point per cell between the
+//!    destination's floor and `floor + reach_m` (so a shelf above is not
+//!    taken for an obstacle). The map is then dilated by one cell: a margin
+//!    of `cell_m` around everything seen.
+//! 2. **Footprint.** The item's points seen when it was grasped, mirrored
+//!    through their horizontal bounding-box centre (the camera saw one side;
+//!    for the convex shapes of the catalogue the mirror image stands for the
+//!    hidden side), moved with the gripper.
+//! 3. **Search.** For release centres `c` on a `cell_m` grid over the area's
+//!    interior and gripper yaws `ψ` about the vertical, the item's floor is
+//!    `f(c, ψ) = max(floor, max over footprint cells of the height map)`;
+//!    the gripper is lowered so that the item's bottom is `clearance_m`
+//!    above it, and the fingertips must also clear the map under them. The
+//!    candidate with the least cost
+//!
+//!    `J(c, ψ) = f(c, ψ) − floor + w_d · |c − centre| + w_ψ · |ψ|`
+//!
+//!    wins: the lowest free resting height (on the floor of a container, not
+//!    on a previous item or a handle), then the spot nearest the centre, then
+//!    the least wrist turn.
+//!
+//! The item keeps its grasp orientation apart from the yaw, so every
+//! vertical offset measured at grasp time (bottom below the gripper) holds
+//! at the release.
+
+use crate::camera::RgbdFrame;
+use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+
+/// Weight of the distance from the area's centre in the cost (per metre).
+const W_DIST: f32 = 0.3;
+/// Weight of the wrist turn in the cost (per radian).
+const W_YAW: f32 = 0.002;
+/// Yaws tried, radians.
+const YAWS: [f32; 7] = [
+    0.0,
+    std::f32::consts::FRAC_PI_2,
+    -std::f32::consts::FRAC_PI_2,
+    std::f32::consts::FRAC_PI_4,
+    -std::f32::consts::FRAC_PI_4,
+    3.0 * std::f32::consts::FRAC_PI_4,
+    -3.0 * std::f32::consts::FRAC_PI_4,
+];
+/// Most footprint points checked per candidate.
+const MAX_FOOTPRINT: usize = 400;
+
+/// What the pipeline remembers of a held item's shape (world frame, at the
+/// moment it was grasped).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ItemShape {
+    /// Footprint points: seen points and their mirror images (world xy at
+    /// grasp time; z unused).
+    pub footprint: Vec<Point2<f32>>,
+    /// Horizontal centre of the footprint.
+    pub centre: Point2<f32>,
+    /// Height of the surface the item stood on.
+    pub bottom_z: f32,
+}
+
+impl ItemShape {
+    /// The shape of an item from its seen world points and the height of
+    /// the surface it stands on (`None`: its lowest seen point).
+    pub fn from_points(points: &[Point3<f32>], support_z: Option<f32>) -> Option<Self> {
+        if points.is_empty() {
+            return None;
+        }
+        let (mut lo, mut hi) = (
+            Vector2::repeat(f32::INFINITY),
+            Vector2::repeat(f32::NEG_INFINITY),
+        );
+        let mut min_z = f32::INFINITY;
+        for p in points {
+            lo = lo.inf(&p.xy().coords);
+            hi = hi.sup(&p.xy().coords);
+            min_z = min_z.min(p.z);
+        }
+        let centre = Point2::from((lo + hi) * 0.5);
+        let step = points.len().div_ceil(MAX_FOOTPRINT / 2).max(1);
+        let mut footprint = Vec::with_capacity(MAX_FOOTPRINT + 2);
+        for p in points.iter().step_by(step) {
+            let q = p.xy();
+            footprint.push(q);
+            footprint.push(centre + (centre - q));
+        }
+        let bottom_z = support_z.map_or(min_z, |s| s.min(min_z));
+        Some(ItemShape {
+            footprint,
+            centre,
+            bottom_z,
+        })
+    }
+}
+
+/// The destination: a rectangle of the world's xy plane searched for the
+/// item's centre, optionally narrowed to a convex outline, and the height of
+/// its floor.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct PlaceArea {
+    /// Centre of the area.
+    pub centre: Point2<f32>,
+    /// Lower corner of the rectangle searched for the item's centre.
+    pub lo: Point2<f32>,
+    /// Upper corner of that rectangle.
+    pub hi: Point2<f32>,
+    /// Counter-clockwise convex outline the item's centre must stay inside
+    /// by `inset_m` (a container's seen outline); empty: the rectangle only.
+    pub outline: Vec<Point2<f32>>,
+    /// Least distance of the item's centre from the outline's edges.
+    pub inset_m: f32,
+    /// Height of the floor (the table top, a shelf, a container's bottom).
+    pub floor_z: f32,
+}
+
+impl PlaceArea {
+    /// A square of half-side `half_m` around `spot`, on the floor at `spot.z`.
+    pub fn around(spot: &Point3<f32>, half_m: f32) -> Self {
+        PlaceArea {
+            centre: spot.xy(),
+            lo: spot.xy() - Vector2::repeat(half_m),
+            hi: spot.xy() + Vector2::repeat(half_m),
+            outline: Vec::new(),
+            inset_m: 0.0,
+            floor_z: spot.z,
+        }
+    }
+
+    /// The inside of a container seen as `points` (world frame): the convex
+    /// hull of their horizontal positions, which the item's centre must
+    /// stay inside by `inset_m` (at most a sixth of the hull's smaller
+    /// bounding-box side), on the floor at the lowest point.
+    pub fn container(points: &[Point3<f32>], inset_m: f32) -> Option<Self> {
+        if points.is_empty() {
+            return None;
+        }
+        let xy: Vec<Point2<f32>> = points.iter().map(|p| p.xy()).collect();
+        let outline = convex_hull(&xy);
+        let (mut lo, mut hi) = (
+            Vector2::repeat(f32::INFINITY),
+            Vector2::repeat(f32::NEG_INFINITY),
+        );
+        for p in &outline {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let floor_z = points.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+        let size = hi - lo;
+        let centre = if outline.len() >= 3 {
+            polygon_centroid(&outline)
+        } else {
+            Point2::from((lo + hi) * 0.5)
+        };
+        Some(PlaceArea {
+            centre,
+            lo: Point2::from(lo),
+            hi: Point2::from(hi),
+            inset_m: inset_m.min(size.x.min(size.y) / 6.0).max(0.0),
+            outline: if outline.len() >= 3 {
+                outline
+            } else {
+                Vec::new()
+            },
+            floor_z,
+        })
+    }
+
+    /// Whether `c` may be the item's centre.
+    pub fn admits(&self, c: &Point2<f32>) -> bool {
+        if self.outline.len() < 3 {
+            return true;
+        }
+        let n = self.outline.len();
+        (0..n).all(|i| {
+            let (a, b) = (self.outline[i], self.outline[(i + 1) % n]);
+            let e = b - a;
+            let len = e.norm();
+            // Left of a counter-clockwise edge by at least the inset.
+            len <= 1e-9 || (e.x * (c.y - a.y) - e.y * (c.x - a.x)) / len >= self.inset_m
+        })
+    }
+}
+
+/// Counter-clockwise convex hull (Andrew's monotone chain); collinear
+/// points dropped.
+fn convex_hull(points: &[Point2<f32>]) -> Vec<Point2<f32>> {
+    let mut p: Vec<Point2<f32>> = points
+        .iter()
+        .copied()
+        .filter(|q| q.x.is_finite() && q.y.is_finite())
+        .collect();
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: &Point2<f32>, a: &Point2<f32>, b: &Point2<f32>| {
+        (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
+    };
+    let mut hull: Vec<Point2<f32>> = Vec::with_capacity(2 * p.len());
+    for q in p.iter().chain(p.iter().rev().skip(1)) {
+        while hull.len() >= 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(*q);
+    }
+    hull.pop();
+    hull
+}
+
+/// Area centroid of a simple polygon (vertex mean when degenerate).
+fn polygon_centroid(poly: &[Point2<f32>]) -> Point2<f32> {
+    let n = poly.len();
+    let (mut a, mut c) = (0.0f32, Vector2::zeros());
+    for i in 0..n {
+        let (p, q) = (poly[i], poly[(i + 1) % n]);
+        let w = p.x * q.y - q.x * p.y;
+        a += w;
+        c += (p.coords + q.coords) * w;
+    }
+    if a.abs() < 1e-9 {
+        let m = poly.iter().fold(Vector2::zeros(), |s, p| s + p.coords) / n.max(1) as f32;
+        return Point2::from(m);
+    }
+    Point2::from(c / (3.0 * a))
+}
+
+/// Highest seen point per cell of a horizontal grid (world frame).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct HeightMap {
+    origin: Point2<f32>,
+    cell_m: f32,
+    nx: usize,
+    ny: usize,
+    max_z: Vec<f32>,
+}
+
+impl HeightMap {
+    /// Bins the frame's depth into cells over `[lo, hi]`, keeping points with
+    /// `z_lo ≤ z ≤ z_hi`, then dilates by one cell.
+    pub fn from_frame(
+        frame: &RgbdFrame,
+        lo: Point2<f32>,
+        hi: Point2<f32>,
+        z_lo: f32,
+        z_hi: f32,
+        cell_m: f32,
+    ) -> Self {
+        let cell_m = if cell_m.is_finite() && cell_m > 1e-4 {
+            cell_m
+        } else {
+            0.01
+        };
+        let span = (hi - lo).map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 });
+        let nx = ((span.x / cell_m).ceil() as usize + 1).min(4096);
+        let ny = ((span.y / cell_m).ceil() as usize + 1).min(4096);
+        let mut max_z = vec![f32::NEG_INFINITY; nx * ny];
+        let k = &frame.intrinsics;
+        let d = &frame.depth;
+        let scale = d.scale_m_per_unit();
+        let w = d.width() as usize;
+        for (i, &raw) in d.data().iter().enumerate() {
+            if raw == 0 {
+                continue;
+            }
+            let (u, v) = ((i % w) as f32, (i / w) as f32);
+            let p = frame.camera_to_world * k.deproject(u, v, f32::from(raw) * scale);
+            if !(p.z >= z_lo && p.z <= z_hi) {
+                continue;
+            }
+            let cx = ((p.x - lo.x) / cell_m).floor();
+            let cy = ((p.y - lo.y) / cell_m).floor();
+            if cx < 0.0 || cy < 0.0 || cx >= nx as f32 || cy >= ny as f32 {
+                continue;
+            }
+            let c = cy as usize * nx + cx as usize;
+            if p.z > max_z[c] {
+                max_z[c] = p.z;
+            }
+        }
+        let mut dilated = max_z.clone();
+        for y in 0..ny {
+            for x in 0..nx {
+                let mut m = f32::NEG_INFINITY;
+                for yy in y.saturating_sub(1)..(y + 2).min(ny) {
+                    for xx in x.saturating_sub(1)..(x + 2).min(nx) {
+                        m = m.max(max_z[yy * nx + xx]);
+                    }
+                }
+                dilated[y * nx + x] = m;
+            }
+        }
+        HeightMap {
+            origin: lo,
+            cell_m,
+            nx,
+            ny,
+            max_z: dilated,
+        }
+    }
+
+    /// Highest seen point of the cell under `p` (`-∞` when none was seen or
+    /// `p` is off the map).
+    pub fn at(&self, p: &Point2<f32>) -> f32 {
+        let cx = ((p.x - self.origin.x) / self.cell_m).floor();
+        let cy = ((p.y - self.origin.y) / self.cell_m).floor();
+        if !(cx >= 0.0 && cy >= 0.0 && cx < self.nx as f32 && cy < self.ny as f32) {
+            return f32::NEG_INFINITY;
+        }
+        self.max_z[cy as usize * self.nx + cx as usize]
+    }
+}
+
+/// The chosen release.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Release {
+    /// Gripper pose (world frame) at which the item is let go.
+    pub gripper_pose: Isometry3<f32>,
+    /// Where the item's horizontal centre goes.
+    pub item_centre: Point2<f32>,
+    /// Height the item will rest on under the release point.
+    pub rest_z: f32,
+}
+
+/// The best release of `item`, held by a gripper at `grasp_pose` with
+/// fingertips `tips` (world frame, at grasp time), over `area`.
+/// `None` when the area holds no grid point.
+pub(crate) fn plan_release(
+    item: &ItemShape,
+    grasp_pose: &Isometry3<f32>,
+    tips: &[Point3<f32>],
+    area: &PlaceArea,
+    map: &HeightMap,
+    clearance_m: f32,
+    cell_m: f32,
+) -> Option<Release> {
+    let cell_m = if cell_m.is_finite() && cell_m > 1e-4 {
+        cell_m
+    } else {
+        0.01
+    };
+    let span = area.hi - area.lo;
+    if !(span.x >= 0.0 && span.y >= 0.0) {
+        return None;
+    }
+    let nx = ((span.x / cell_m).floor() as usize + 1).min(400);
+    let ny = ((span.y / cell_m).floor() as usize + 1).min(400);
+    // Centre the grid in the rectangle.
+    let off = Vector2::new(
+        (span.x - (nx - 1) as f32 * cell_m) * 0.5,
+        (span.y - (ny - 1) as f32 * cell_m) * 0.5,
+    );
+    let mut best: Option<(f32, Point2<f32>, f32, f32)> = None;
+    for &yaw in &YAWS {
+        let rot = nalgebra::Rotation2::new(yaw);
+        let rel: Vec<Vector2<f32>> = item
+            .footprint
+            .iter()
+            .map(|p| rot * (p - item.centre))
+            .collect();
+        let tips_rel: Vec<(Vector2<f32>, f32)> = tips
+            .iter()
+            .map(|t| (rot * (t.xy() - item.centre), t.z - item.bottom_z))
+            .collect();
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = area.lo + off + Vector2::new(i as f32 * cell_m, j as f32 * cell_m);
+                if !area.admits(&c) {
+                    continue;
+                }
+                let mut rest = area.floor_z;
+                for r in &rel {
+                    rest = rest.max(map.at(&(c + r)));
+                }
+                // The item's bottom goes to rest + clearance; each fingertip
+                // keeps its height above the item's bottom.
+                let bottom = rest + clearance_m;
+                let tips_clear = tips_rel
+                    .iter()
+                    .all(|(r, dz)| bottom + dz >= map.at(&(c + r)) + 0.5 * clearance_m);
+                if !tips_clear {
+                    continue;
+                }
+                let cost =
+                    rest - area.floor_z + W_DIST * (c - area.centre).norm() + W_YAW * yaw.abs();
+                if best.is_none_or(|(b, ..)| cost < b) {
+                    best = Some((cost, c, yaw, rest));
+                }
+            }
+        }
+    }
+    let (_, c, yaw, rest) = best?;
+    // Turn the gripper by `yaw` about the vertical through the item's centre,
+    // then move that centre to `c` and the item's bottom to rest + clearance.
+    let pivot = Vector3::new(item.centre.x, item.centre.y, 0.0);
+    let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    let turned = Translation3::from(pivot) * turn * Translation3::from(-pivot) * grasp_pose;
+    let dz = rest + clearance_m - item.bottom_z;
+    let shift = Translation3::new(c.x - item.centre.x, c.y - item.centre.y, dz);
+    Some(Release {
+        gripper_pose: shift * turned,
+        item_centre: c,
+        rest_z: rest,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{CameraIntrinsics, DepthImage, RgbImage};
+
+    /// A camera 1 m above the origin looking straight down at a depth map
+    /// given as a function of world (x, y) → surface z.
+    fn frame_of(surface: impl Fn(f32, f32) -> f32) -> RgbdFrame {
+        let (w, h) = (200u32, 200u32);
+        let k = CameraIntrinsics::new(w, h, 200.0, 200.0, 100.0, 100.0).unwrap();
+        // camera looks down: camera z = -world z, camera x = world x, camera y = -world y
+        let cam_to_world = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 1.0),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f32::consts::PI),
+        );
+        let mut metres = vec![0.0f32; (w * h) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                // ray direction in world for this pixel at camera depth 1
+                let p1 = cam_to_world * k.deproject(u as f32, v as f32, 1.0);
+                let origin = Point3::from(cam_to_world.translation.vector);
+                let dir: Vector3<f32> = p1 - origin;
+                // intersect with the surface by marching (surfaces are flat pieces)
+                let mut z = 0.0;
+                for step in 0..2000 {
+                    let t = step as f32 * 0.0005;
+                    let q = origin + dir * t;
+                    if q.z <= surface(q.x, q.y) {
+                        z = t;
+                        break;
+                    }
+                }
+                metres[(v * w + u) as usize] = z;
+            }
+        }
+        let depth = DepthImage::from_metres(w, h, &metres, 0.001).unwrap();
+        RgbdFrame::new(RgbImage::new(w, h), depth, k, cam_to_world).unwrap()
+    }
+
+    fn square_item(c: Point2<f32>, half: f32) -> Vec<Point3<f32>> {
+        let mut v = Vec::new();
+        for i in 0..=10 {
+            for j in 0..=10 {
+                let x = c.x - half + 2.0 * half * i as f32 / 10.0;
+                let y = c.y - half + 2.0 * half * j as f32 / 10.0;
+                v.push(Point3::new(x, y, 0.05));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn release_avoids_an_item_already_there_and_keeps_the_centre_otherwise() {
+        // A 0.3 m plate-like area; a 6 cm high block occupies its centre.
+        let occupied = frame_of(|x, y| {
+            if x.abs() < 0.04 && y.abs() < 0.04 {
+                0.06
+            } else {
+                0.0
+            }
+        });
+        let empty = frame_of(|_, _| 0.0);
+        let item =
+            ItemShape::from_points(&square_item(Point2::new(0.4, 0.0), 0.03), Some(0.0)).unwrap();
+        let grasp = Isometry3::translation(0.4, 0.0, 0.10);
+        let area = PlaceArea::around(&Point3::new(0.0, 0.0, 0.0), 0.12);
+        let lo = area.lo - Vector2::repeat(0.1);
+        let hi = area.hi + Vector2::repeat(0.1);
+        for (frame, expect_free_centre) in [(&empty, true), (&occupied, false)] {
+            let map = HeightMap::from_frame(frame, lo, hi, -0.01, 0.3, 0.01);
+            let r = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
+            let t = r.gripper_pose.translation.vector;
+            let item_centre = r.item_centre;
+            // The gripper sits over the item's centre, as it did at the grasp.
+            assert!(
+                (t.xy() - item_centre.coords).norm() < 1e-4,
+                "{t:?} vs {item_centre:?}"
+            );
+            let d_centre = item_centre.coords.norm();
+            if expect_free_centre {
+                assert!(
+                    d_centre < 0.011,
+                    "free area: released {d_centre} m from centre"
+                );
+                assert!(r.rest_z.abs() < 0.01, "rests on the floor: {}", r.rest_z);
+                assert!(
+                    (t.z - 0.12).abs() < 0.011,
+                    "gripper lowered to 0.10 + clearance: {}",
+                    t.z
+                );
+            } else {
+                // Item half-size 3 cm + block half-size 4 cm + 1 cell margin.
+                assert!(r.rest_z < 0.01, "not on top of the block: {}", r.rest_z);
+                let footprint_clear = item_centre.x.abs() >= 0.07 || item_centre.y.abs() >= 0.07;
+                assert!(
+                    footprint_clear,
+                    "released over the block at {item_centre:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn fingertips_must_clear_what_is_under_them() {
+        // A wall along x = 0.06 (0.2 m high) next to the spot; the item is
+        // small but the fingertip hangs 5 cm to the +x side, 1 cm above the
+        // item's bottom.
+        let frame = frame_of(|x, _| if (x - 0.06).abs() < 0.01 { 0.2 } else { 0.0 });
+        let item =
+            ItemShape::from_points(&square_item(Point2::new(0.0, 0.0), 0.01), Some(0.0)).unwrap();
+        let grasp = Isometry3::translation(0.0, 0.0, 0.05);
+        let tips = [Point3::new(0.05, 0.0, 0.01)];
+        let area = PlaceArea::around(&Point3::origin(), 0.02);
+        let map = HeightMap::from_frame(
+            &frame,
+            Point2::new(-0.2, -0.2),
+            Point2::new(0.2, 0.2),
+            -0.01,
+            0.3,
+            0.01,
+        );
+        let r = plan_release(&item, &grasp, &tips, &area, &map, 0.02, 0.01).unwrap();
+        // A yaw that swings the fingertip away from the wall is chosen.
+        let (_, _, yaw) = r.gripper_pose.rotation.euler_angles();
+        assert!(
+            yaw.abs() > 0.5,
+            "yaw {yaw} keeps the fingertip over the wall"
+        );
+    }
+
+    #[test]
+    fn container_area_is_inset_and_empty_inputs_give_none() {
+        // A 0.3 x 0.2 container turned by 45°: its outline, not its
+        // bounding box, bounds the item's centre.
+        let rot = nalgebra::Rotation2::new(std::f32::consts::FRAC_PI_4);
+        let mut pts = Vec::new();
+        for i in 0..=30 {
+            for j in 0..=20 {
+                let q = rot * Vector2::new(i as f32 * 0.01 - 0.15, j as f32 * 0.01 - 0.10);
+                pts.push(Point3::new(
+                    q.x + 0.5,
+                    q.y,
+                    if i % 30 == 0 { 0.15 } else { 0.01 },
+                ));
+            }
+        }
+        let a = PlaceArea::container(&pts, 0.02).unwrap();
+        assert!((a.floor_z - 0.01).abs() < 1e-6);
+        assert!(
+            (a.centre - Point2::new(0.5, 0.0)).norm() < 1e-3,
+            "{:?}",
+            a.centre
+        );
+        assert!(a.admits(&Point2::new(0.5, 0.0)));
+        // A bounding-box corner is outside the outline.
+        assert!(!a.admits(&Point2::new(a.lo.x + 0.01, a.lo.y + 0.01)));
+        // Inside the outline but closer to an edge than the inset.
+        let near_edge = rot * Vector2::new(0.0, 0.09);
+        assert!(!a.admits(&Point2::new(near_edge.x + 0.5, near_edge.y)));
+        let well_in = rot * Vector2::new(0.0, 0.07);
+        assert!(a.admits(&Point2::new(well_in.x + 0.5, well_in.y)));
+        assert!(PlaceArea::container(&[], 0.02).is_none());
+        assert!(ItemShape::from_points(&[], None).is_none());
+    }
+}
