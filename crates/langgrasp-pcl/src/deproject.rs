@@ -14,10 +14,11 @@
 //! is given, its colour.
 
 use crate::error::PclError;
-use crate::morph::{RunMask, for_each_run};
+use crate::morph::{RunMask, bits_where, for_each_run, ones_from};
 use langgrasp_core::{CameraIntrinsics, DepthImage, Mask, PointCloud, RgbImage};
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
+use std::mem::MaybeUninit;
 
 /// The accepted depth range: a point is kept when `near_m ≤ z ≤ far_m`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -347,7 +348,8 @@ pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: 
 ) -> Deprojected {
     let w = k.width as usize;
     let n_max = runs.count();
-    let points = Vec::with_capacity(n_max);
+    // `BLOCK` spare points for the block writes of the unfiltered path.
+    let points = Vec::with_capacity(if FILTER { n_max } else { n_max + BLOCK });
     let pixels = Vec::with_capacity(n_max);
     let colors = rgb.map(|_| Vec::with_capacity(n_max));
     let tgt = target.map(|_| Vec::with_capacity(n_max));
@@ -368,7 +370,6 @@ pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: 
     let (c0, c1) = runs
         .bbox()
         .map_or((0, 0), |b| (b.u_min as usize, b.u_max as usize));
-    let rx: Vec<f32> = (c0..c1).map(|u| ((u as f64 - cx) / fx) as f32).collect();
     let data = depth.data();
     let rgb_raw = rgb.map(|i| i.as_raw().as_slice());
     let tmask = target.map(|m| m.data());
@@ -383,6 +384,25 @@ pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: 
         span: dmax - dmin,
         scale,
     };
+    if !FILTER {
+        let rays = RayTable::new(k, c0, c1);
+        match (rgb_raw, tmask) {
+            (Some(raw), Some(m)) => {
+                fast_spans::<true, true>(&mut out, runs, data, raw, m, &rays, w, lim, k)
+            }
+            (Some(raw), None) => {
+                fast_spans::<true, false>(&mut out, runs, data, raw, &[], &rays, w, lim, k)
+            }
+            (None, Some(m)) => {
+                fast_spans::<false, true>(&mut out, runs, data, &[], m, &rays, w, lim, k)
+            }
+            (None, None) => {
+                fast_spans::<false, false>(&mut out, runs, data, &[], &[], &rays, w, lim, k)
+            }
+        }
+        return out.into_deprojected();
+    }
+    let rx: Vec<f32> = (c0..c1).map(|u| ((u as f64 - cx) / fx) as f32).collect();
     // Monomorphise the span loop on which optional channels are filled, so
     // the per-pixel loop carries no channel tests.
     match (rgb_raw, tmask) {
@@ -429,21 +449,20 @@ pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: 
             &keep,
         ),
     }
-    let Sink {
-        points,
-        pixels,
-        colors,
-        target: tgt,
-        ..
-    } = out;
-    Deprojected {
-        cloud: PointCloud {
-            points,
-            normals: None,
-            colors,
-            pixels: Some(pixels),
-        },
-        target: tgt,
+    out.into_deprojected()
+}
+
+impl Sink {
+    fn into_deprojected(self) -> Deprojected {
+        Deprojected {
+            cloud: PointCloud {
+                points: self.points,
+                normals: None,
+                colors: self.colors,
+                pixels: Some(self.pixels),
+            },
+            target: self.target,
+        }
     }
 }
 
@@ -543,8 +562,6 @@ fn spans_into<const COLOR: bool, const TARGET: bool, const FILTER: bool>(
                     out.points.set_len(base + n);
                     out.pixels.set_len(base + n);
                 }
-            } else {
-                fast_span(out, drow, rxs, raw, first, ry, lim, COLOR);
             }
             if TARGET && let Some(t) = out.target.as_mut() {
                 // The accepted pixels of the span are sorted: each run of the
@@ -561,66 +578,251 @@ fn spans_into<const COLOR: bool, const TARGET: bool, const FILTER: bool>(
     }
 }
 
-/// One span of the unfiltered path: the span is cut into maximal stretches
-/// of accepted depth (a scan of the raw units alone), and each stretch is
-/// deprojected with exact-size `extend`s (no cursor, no per-pixel branch or
-/// capacity test: straight-line, vectorisable stores), its pixel indices
-/// being a plain counting range.
+/// Points the unfiltered path may write past a stretch (and source pixels
+/// it may read past one): its point kernel works in blocks of `BLOCK`, so
+/// the point channel gets `BLOCK` elements of spare capacity beyond the
+/// largest possible output and the ray table `BLOCK` columns of padding.
+const BLOCK: usize = 4;
+
+/// The unfiltered span loop: every span is cut into maximal stretches of
+/// accepted depth, found 64 pixels at a time from a validity bit mask, and
+/// each stretch is written with exact-size bulk stores: the points by
+/// [`write_points`] (whole blocks, past the stretch's end into spare
+/// capacity that the next stretch overwrites), the pixel indices as a
+/// counting range, the colours as one copy of the source row. The target
+/// indices of a stretch are its overlaps with the target mask's runs of
+/// the row: plain index ranges.
+#[allow(clippy::too_many_arguments)]
+fn fast_spans<const COLOR: bool, const TARGET: bool>(
+    out: &mut Sink,
+    runs: &RunMask,
+    data: &[u16],
+    raw: &[u8],
+    tmask: &[u8],
+    rays: &RayTable,
+    w: usize,
+    lim: Limits,
+    k: &CameraIntrinsics,
+) {
+    let Sink {
+        points,
+        pixels,
+        colors,
+        target,
+    } = out;
+    let cap = runs.count() + BLOCK;
+    points.reserve(cap);
+    let n0 = points.len();
+    let pts = &mut points.spare_capacity_mut()[..cap];
+    let cols: &[[u8; 3]] = if COLOR { raw.as_chunks::<3>().0 } else { &[] };
+    // Output cursor (relative to `n0`).
+    let mut n = 0usize;
+    let mut mruns: Vec<[usize; 2]> = Vec::new();
+    for (v, spans) in runs.rows() {
+        let (Some(first), Some(last)) = (spans.first(), spans.last()) else {
+            continue;
+        };
+        let ry = ((f64::from(v) - k.cy) / k.fy) as f32;
+        let row = v as usize * w;
+        let col0 = row + rays.c0;
+        if TARGET {
+            mruns.clear();
+            let (lo, hi) = (row + first[0] as usize, row + last[1] as usize);
+            for_each_run(&tmask[lo..hi], |a, b| mruns.push([lo + a, lo + b]));
+        }
+        let mut mi = 0usize;
+        // Writes one stretch `[p0, p1)` (image pixel indices) at `n`.
+        let mut emit = |p0: usize, p1: usize| {
+            let len = p1 - p0;
+            write_points(&mut pts[n..], data, rays, p0, p1, p0 - col0, ry, lim.scale);
+            pixels.extend(p0 as u32..p1 as u32);
+            if COLOR && let Some(c) = colors.as_mut() {
+                c.extend_from_slice(&cols[p0..p1]);
+            }
+            if TARGET && let Some(t) = target.as_mut() {
+                // Target runs ending before the stretch are done with; a
+                // run reaching past it may still meet the next stretch.
+                while let Some(&[m0, m1]) = mruns.get(mi) {
+                    if m1 <= p0 {
+                        mi += 1;
+                        continue;
+                    }
+                    if m0 >= p1 {
+                        break;
+                    }
+                    let base = n0 + n;
+                    let (lo, hi) = (base + (m0.max(p0) - p0), base + (m1.min(p1) - p0));
+                    t.extend(lo as u32..hi as u32);
+                    if m1 > p1 {
+                        break;
+                    }
+                    mi += 1;
+                }
+            }
+            n += len;
+        };
+        for s in spans {
+            let (a, b) = (row + s[0] as usize, row + s[1] as usize);
+            // `open`: the start of a stretch still running at the end of the
+            // previous 64-pixel chunk.
+            let mut open: Option<usize> = None;
+            for (ci, chunk) in data[a..b].chunks(64).enumerate() {
+                let off = a + 64 * ci;
+                let bits = valid_bits(chunk, lim);
+                let mut j = 0u32;
+                loop {
+                    if let Some(s0) = open {
+                        // The stretch ends at the first rejected pixel at or
+                        // after `j` (bits past the chunk's end read as rejected).
+                        let e = (!bits & ones_from(j)).trailing_zeros();
+                        if e == 64 {
+                            break; // runs on into the next chunk
+                        }
+                        emit(s0, off + e as usize);
+                        open = None;
+                        j = e;
+                    }
+                    let next = bits & ones_from(j);
+                    if next == 0 {
+                        break;
+                    }
+                    j = next.trailing_zeros();
+                    open = Some(off + j as usize);
+                }
+            }
+            if let Some(s0) = open {
+                emit(s0, b);
+            }
+        }
+    }
+    // SAFETY: `write_points` initialised `n .. n + len` of the points' spare
+    // capacity for every stretch before the cursor passed it, so `0..n` of
+    // it is initialised (and `n ≤ runs.count() < cap`).
+    unsafe { points.set_len(n0 + n) };
+}
+
+/// Column ray factors `(u − cx)/fx` for the columns `c0 ..` the spans
+/// cover, padded by `BLOCK` columns, plain (`rx`) and interleaved as
+/// `[rx, 0, 1]` triples (`rx01`, the multipliers of the SIMD point kernel).
+pub(crate) struct RayTable {
+    c0: usize,
+    rx: Vec<f32>,
+    rx01: Vec<f32>,
+}
+
+impl RayTable {
+    fn new(k: &CameraIntrinsics, c0: usize, c1: usize) -> Self {
+        let rx: Vec<f32> = (c0..c1 + BLOCK)
+            .map(|u| ((u as f64 - k.cx) / k.fx) as f32)
+            .collect();
+        let rx01 = rx.iter().flat_map(|&r| [r, 0.0, 1.0]).collect();
+        RayTable { c0, rx, rx01 }
+    }
+}
+
+/// Writes the points of the stretch `[p0, p1)` (image pixel indices; `r`:
+/// the ray-table index of `p0`) to `pts[0 .. p1 − p0]`, with exactly the
+/// arithmetic `z = d · scale`, `x = rx · z`, `y = ry · z`. May also write
+/// up to `BLOCK − 1` elements past the stretch (`pts` must hold them).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn fast_span(
-    out: &mut Sink,
-    drow: &[u16],
-    rxs: &[f32],
-    raw: &[u8],
-    first: usize,
+fn write_points(
+    pts: &mut [MaybeUninit<Point3<f32>>],
+    data: &[u16],
+    rays: &RayTable,
+    p0: usize,
+    p1: usize,
+    r: usize,
     ry: f32,
-    lim: Limits,
-    color: bool,
+    scale: f32,
 ) {
-    let mut i = 0usize;
-    while i < drow.len() {
-        let s0 = i + first_where(drow.get(i..).unwrap_or(&[]), lim, true);
-        let s1 = s0 + first_where(drow.get(s0..).unwrap_or(&[]), lim, false);
-        i = s1 + 1;
-        if s0 >= s1 {
-            continue;
-        }
-        let (Some(ds), Some(rs)) = (drow.get(s0..s1), rxs.get(s0..s1)) else {
+    let len = p1 - p0;
+    #[cfg(target_arch = "x86_64")]
+    {
+        let blocks = len.div_ceil(BLOCK) * BLOCK;
+        if p0 + blocks <= data.len() && 3 * (r + blocks) <= rays.rx01.len() && blocks <= pts.len() {
+            // SAFETY: the three bounds just checked cover every read and
+            // write of the kernel (whole blocks of `BLOCK` from the starts).
+            unsafe { points_sse2(pts, data, &rays.rx01, p0, r, blocks, ry, scale) };
             return;
-        };
-        out.points.extend(ds.iter().zip(rs).map(|(&d, &r)| {
-            let z = f32::from(d) * lim.scale;
-            Point3::new(r * z, ry * z, z)
-        }));
-        let p0 = (first + s0) as u32;
-        out.pixels.extend(p0..p0 + (s1 - s0) as u32);
-        if color
-            && let (Some(c), Some(px)) = (
-                out.colors.as_mut(),
-                raw.get(3 * (first + s0)..3 * (first + s1)),
-            )
-        {
-            c.extend(px.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        }
+    }
+    for ((q, &d), &rxu) in pts.iter_mut().zip(&data[p0..p1]).zip(&rays.rx[r..r + len]) {
+        let z = f32::from(d) * scale;
+        q.write(Point3::new(rxu * z, ry * z, z));
+    }
+}
+
+/// The SSE2 point kernel (SSE2 is part of every `x86_64` target): per block
+/// of four pixels, with `z = d · scale` in one register, the twelve output
+/// floats are three products `[rx₀, ry, 1, rx₁] · [z₀, z₀, z₀, z₁]`, … of
+/// the interleaved ray table (plus `ry` in its zero lanes) and broadcasts
+/// of `z`: four shuffles per four points instead of a full transpose.
+/// Multiplying by `1` and adding `ry · 0` are exact, so the results are
+/// bit-identical to the scalar formula.
+///
+/// # Safety
+/// `data[p0 .. p0 + blocks]`, `rx01[3r .. 3(r + blocks)]` and
+/// `pts[.. blocks]` must be in bounds, `blocks` a multiple of `BLOCK`.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn points_sse2(
+    pts: &mut [MaybeUninit<Point3<f32>>],
+    data: &[u16],
+    rx01: &[f32],
+    p0: usize,
+    r: usize,
+    blocks: usize,
+    ry: f32,
+    scale: f32,
+) {
+    use std::arch::x86_64::{
+        __m128i, _mm_add_ps, _mm_cvtepi32_ps, _mm_loadl_epi64, _mm_loadu_ps, _mm_mul_ps,
+        _mm_set1_ps, _mm_setr_ps, _mm_setzero_si128, _mm_shuffle_ps, _mm_storeu_ps,
+        _mm_unpacklo_epi16,
+    };
+    // `Point3<f32>` is three contiguous `f32`s (`#[repr(C)]` down to an array).
+    const _: () = assert!(std::mem::size_of::<Point3<f32>>() == 12);
+    const _: () = assert!(std::mem::align_of::<Point3<f32>>() == 4);
+    // SAFETY: SSE2 is enabled on every `x86_64` target (the intrinsics
+    // are `unsafe` only for their target-feature attribute); all pointer
+    // arithmetic and accesses are in bounds by the caller's contract
+    // (unaligned loads and stores).
+    unsafe {
+        let ryv = _mm_set1_ps(ry);
+        let a0 = _mm_mul_ps(ryv, _mm_setr_ps(0.0, 1.0, 0.0, 0.0));
+        let a1 = _mm_mul_ps(ryv, _mm_setr_ps(1.0, 0.0, 0.0, 1.0));
+        let a2 = _mm_mul_ps(ryv, _mm_setr_ps(0.0, 0.0, 1.0, 0.0));
+        let sv = _mm_set1_ps(scale);
+        let zero = _mm_setzero_si128();
+        let mut dp = data.as_ptr().add(p0);
+        let mut cp = rx01.as_ptr().add(3 * r);
+        let mut o = pts.as_mut_ptr().cast::<f32>();
+        for _ in 0..blocks / BLOCK {
+            let d = _mm_loadl_epi64(dp.cast::<__m128i>());
+            let z = _mm_mul_ps(_mm_cvtepi32_ps(_mm_unpacklo_epi16(d, zero)), sv);
+            let m0 = _mm_add_ps(_mm_loadu_ps(cp), a0);
+            let m1 = _mm_add_ps(_mm_loadu_ps(cp.add(4)), a1);
+            let m2 = _mm_add_ps(_mm_loadu_ps(cp.add(8)), a2);
+            _mm_storeu_ps(o, _mm_mul_ps(m0, _mm_shuffle_ps::<0b01_00_00_00>(z, z)));
+            _mm_storeu_ps(
+                o.add(4),
+                _mm_mul_ps(m1, _mm_shuffle_ps::<0b10_10_01_01>(z, z)),
+            );
+            _mm_storeu_ps(
+                o.add(8),
+                _mm_mul_ps(m2, _mm_shuffle_ps::<0b11_11_11_10>(z, z)),
+            );
+            dp = dp.add(BLOCK);
+            cp = cp.add(3 * BLOCK);
+            o = o.add(3 * BLOCK);
         }
     }
 }
 
-/// Index of the first raw unit in `d` that is accepted (`accepted = true`)
-/// or rejected (`false`), `d.len()` if none: 16 units at a time by a
-/// branch-free OR-reduction (vector compares), then unit by unit inside the
-/// first block that holds one.
+/// Bit `i` set iff raw unit `d[i]` (`i < 64`) is accepted.
 #[inline(always)]
-fn first_where(d: &[u16], lim: Limits, accepted: bool) -> usize {
-    let hit = |x: u16| (x.wrapping_sub(lim.dmin) <= lim.span) == accepted;
-    let mut off = 0usize;
-    for c in d.chunks_exact(16) {
-        let any = c.iter().fold(0u8, |a, &x| a | u8::from(hit(x)));
-        if any != 0 {
-            break;
-        }
-        off += 16;
-    }
-    let rest = d.get(off..).unwrap_or(&[]);
-    off + rest.iter().position(|&x| hit(x)).unwrap_or(rest.len())
+fn valid_bits(d: &[u16], lim: Limits) -> u64 {
+    bits_where(d, |x| x.wrapping_sub(lim.dmin) <= lim.span)
 }

@@ -363,6 +363,59 @@ pub fn dilate_runs(mask: &Mask, se: &StructuringElement) -> RunMask {
 
 /// [`dilate_runs`] with the mask's bounding box already known.
 pub(crate) fn dilate_runs_in(mask: &Mask, bb: PixelBox, se: &StructuringElement) -> RunMask {
+    // Vertical distances only matter up to `r`: one byte each holds them
+    // (twice the vector lanes, half the memory) for every kernel below 511.
+    if se.radius() < u32::from(u8::MAX) {
+        dilate_with::<u8>(mask, bb, se)
+    } else {
+        dilate_with::<u16>(mask, bb, se)
+    }
+}
+
+/// A saturating vertical-distance counter (`u8` or `u16`).
+trait Dist: Copy + Ord {
+    const ZERO: Self;
+    const MAX: Self;
+    fn inc(self) -> Self;
+    fn index(self) -> usize;
+    /// `r` (known to fit).
+    fn from_radius(r: u32) -> Self;
+}
+
+impl Dist for u8 {
+    const ZERO: Self = 0;
+    const MAX: Self = u8::MAX;
+    #[inline(always)]
+    fn inc(self) -> Self {
+        self.saturating_add(1)
+    }
+    #[inline(always)]
+    fn index(self) -> usize {
+        usize::from(self)
+    }
+    fn from_radius(r: u32) -> Self {
+        u8::try_from(r).unwrap_or(u8::MAX)
+    }
+}
+
+impl Dist for u16 {
+    const ZERO: Self = 0;
+    const MAX: Self = u16::MAX;
+    #[inline(always)]
+    fn inc(self) -> Self {
+        self.saturating_add(1)
+    }
+    #[inline(always)]
+    fn index(self) -> usize {
+        usize::from(self)
+    }
+    fn from_radius(r: u32) -> Self {
+        u16::try_from(r).unwrap_or(u16::MAX)
+    }
+}
+
+/// The dilation with distances of type `D` (which must count past `r`).
+fn dilate_with<D: Dist>(mask: &Mask, bb: PixelBox, se: &StructuringElement) -> RunMask {
     let (w, h) = (mask.width(), mask.height());
     let r = se.radius();
     let roi = bb.grow(r, w, h);
@@ -374,26 +427,28 @@ pub(crate) fn dilate_runs_in(mask: &Mask, bb: PixelBox, se: &StructuringElement)
     let mask_row = |v: u32| &data[v as usize * wu + col0..v as usize * wu + col0 + bw];
 
     // Sweep 1 (bottom-up): distance to the nearest mask pixel at or below.
-    let mut dist = vec![u16::MAX; rows * bw];
-    let mut run = vec![u16::MAX; bw];
+    let mut dist = vec![D::MAX; rows * bw];
+    let mut run = vec![D::MAX; bw];
     for v in (roi.v_min..roi.v_max).rev() {
         let i = (v - roi.v_min) as usize;
+        let drow = &mut dist[i * bw..(i + 1) * bw];
         if v >= bb.v_min && v < bb.v_max {
-            for (d, &m) in run.iter_mut().zip(mask_row(v)) {
-                *d = if m != 0 { 0 } else { d.saturating_add(1) };
+            for ((d, up), &m) in drow.iter_mut().zip(run.iter_mut()).zip(mask_row(v)) {
+                *up = if m != 0 { D::ZERO } else { up.inc() };
+                *d = *up;
             }
         } else {
-            for d in run.iter_mut() {
-                *d = d.saturating_add(1);
+            for (d, up) in drow.iter_mut().zip(run.iter_mut()) {
+                *up = up.inc();
+                *d = *up;
             }
         }
-        dist[i * bw..(i + 1) * bw].copy_from_slice(&run);
     }
 
     // Sweep 2 (top-down): combine with the distance above, then turn each
     // row into spans.
     let hw = &se.half_widths;
-    let r16 = r as u16;
+    let rd = D::from_radius(r);
     let mut out = RunMask {
         width: w,
         height: h,
@@ -402,28 +457,27 @@ pub(crate) fn dilate_runs_in(mask: &Mask, bb: PixelBox, se: &StructuringElement)
         spans: Vec::with_capacity(rows * 2),
     };
     out.row_starts.push(0);
-    run.fill(u16::MAX);
-    let mut inside = vec![0u8; bw];
+    run.fill(D::MAX);
     for v in roi.v_min..roi.v_max {
         let i = (v - roi.v_min) as usize;
         let drow = &mut dist[i * bw..(i + 1) * bw];
         if v >= bb.v_min && v < bb.v_max {
             for ((d, up), &m) in drow.iter_mut().zip(run.iter_mut()).zip(mask_row(v)) {
-                *up = if m != 0 { 0 } else { up.saturating_add(1) };
+                *up = if m != 0 { D::ZERO } else { up.inc() };
                 *d = (*d).min(*up);
             }
         } else {
             for (d, up) in drow.iter_mut().zip(run.iter_mut()) {
-                *up = up.saturating_add(1);
+                *up = up.inc();
                 *d = (*d).min(*up);
             }
         }
-        for (b, &d) in inside.iter_mut().zip(drow.iter()) {
-            *b = u8::from(d <= r16);
-        }
         let drow = &*drow;
         let row_begin = out.spans.len();
-        for_each_run(&inside, |s, e| {
+        // The columns within reach (`d ≤ r`) as bits, 64 at a time.
+        let mut chunks = drow.chunks(64);
+        let near = |_| chunks.next().map_or(0, |c| bits_where(c, |d| d <= rd));
+        for_each_bit_run(bw, near, |s, e| {
             // Left reach: max over x' ∈ [s, min(e, s + r + 1)) of w(d(x')) − (x' − s).
             let mut left = 0u32;
             for (off, &d) in drow[s..e.min(s + r as usize + 1)].iter().enumerate() {
@@ -431,7 +485,7 @@ pub(crate) fn dilate_runs_in(mask: &Mask, bb: PixelBox, se: &StructuringElement)
                 if r.saturating_sub(off) <= left {
                     break;
                 }
-                left = left.max(u32::from(hw[d as usize]).saturating_sub(off));
+                left = left.max(u32::from(hw[d.index()]).saturating_sub(off));
             }
             let mut right = 0u32;
             let lo = s.max(e.saturating_sub(r as usize + 1));
@@ -440,7 +494,7 @@ pub(crate) fn dilate_runs_in(mask: &Mask, bb: PixelBox, se: &StructuringElement)
                 if r.saturating_sub(off) <= right {
                     break;
                 }
-                right = right.max(u32::from(hw[d as usize]).saturating_sub(off));
+                right = right.max(u32::from(hw[d.index()]).saturating_sub(off));
             }
             let a = (col0 + s) as u32;
             let a = a.saturating_sub(left);
@@ -467,77 +521,109 @@ fn push_span(spans: &mut Vec<[u32; 2]>, row_begin: usize, mut s: [u32; 2]) {
     spans.push(s);
 }
 
-/// Calls `f(start, end)` for each maximal run of non-zero bytes of `row`,
-/// skipping eight bytes at a time over uniform stretches.
-pub(crate) fn for_each_run(row: &[u8], mut f: impl FnMut(usize, usize)) {
-    const ONES: u64 = 0x0101_0101_0101_0101;
-    let n = row.len();
-    let mut i = 0;
-    let mut start: Option<usize> = None;
-    while i < n {
-        if i + 8 <= n {
-            let mut b = [0u8; 8];
-            b.copy_from_slice(&row[i..i + 8]);
-            let word = u64::from_ne_bytes(b);
-            match start {
-                None if word == 0 => {
-                    i += 8;
-                    continue;
+/// Calls `f(start, end)` for each maximal run of non-zero bytes of `row`:
+/// 64 bytes at a time turned into a bit mask ([`nonzero_bits`]), runs read
+/// off it with `trailing_zeros` ([`for_each_bit_run`]).
+#[inline]
+pub(crate) fn for_each_run(row: &[u8], f: impl FnMut(usize, usize)) {
+    let mut chunks = row.chunks(64);
+    for_each_bit_run(row.len(), |_| chunks.next().map_or(0, nonzero_bits), f);
+}
+
+/// Calls `f(start, end)` for each maximal run of set bits of an `n`-bit
+/// string handed over 64 bits at a time by `chunk(i)` (bits `64i ..
+/// 64i + 64`, bits past `n` clear). Uniform chunks cost one test.
+#[inline(always)]
+pub(crate) fn for_each_bit_run(
+    n: usize,
+    mut chunk: impl FnMut(usize) -> u64,
+    mut f: impl FnMut(usize, usize),
+) {
+    // `open`: the start of a run still going at the end of the last chunk.
+    let mut open: Option<usize> = None;
+    for ci in 0..n.div_ceil(64) {
+        let off = 64 * ci;
+        let bits = chunk(ci);
+        let mut j = 0u32;
+        loop {
+            if let Some(s0) = open {
+                // The run ends at the first clear bit at or after `j`.
+                let e = (!bits & ones_from(j)).trailing_zeros();
+                if e == 64 {
+                    break; // goes on into the next chunk
                 }
-                Some(_) if word & ONES == ONES && (word & !ONES) == 0 => {
-                    i += 8;
-                    continue;
-                }
-                _ => {}
+                f(s0, off + e as usize);
+                open = None;
+                j = e;
             }
-        }
-        let on = row[i] != 0;
-        match (start, on) {
-            (None, true) => start = Some(i),
-            (Some(s), false) => {
-                f(s, i);
-                start = None;
+            let next = bits & ones_from(j);
+            if next == 0 {
+                break;
             }
-            _ => {}
+            j = next.trailing_zeros();
+            open = Some(off + j as usize);
         }
-        i += 1;
     }
-    if let Some(s) = start {
-        f(s, n);
+    if let Some(s0) = open {
+        f(s0, n);
     }
 }
 
-/// The tight bounding box of a mask, found by OR-reducing each row in
-/// 8-byte words (vectorised) and scanning only the rows that hold pixels.
+/// `u64` with bits `j..64` set (`0` for `j ≥ 64`).
+#[inline(always)]
+pub(crate) fn ones_from(j: u32) -> u64 {
+    u64::MAX.checked_shl(j).unwrap_or(0)
+}
+
+/// Bit `i` set iff `flag(x[i])` (`x` at most 64 long, later bits clear):
+/// the flags as 0/1 bytes (a vectorised compare), gathered eight at a time
+/// by a multiply that moves byte `k`'s low bit to bit `56 + k`.
+#[inline(always)]
+pub(crate) fn bits_where<T: Copy>(x: &[T], flag: impl Fn(T) -> bool) -> u64 {
+    let mut flags = [0u8; 64];
+    for (f, &v) in flags.iter_mut().zip(x) {
+        *f = u8::from(flag(v));
+    }
+    let mut bits = 0u64;
+    for (i, c) in flags.as_chunks::<8>().0.iter().enumerate() {
+        let w = u64::from_le_bytes(*c);
+        bits |= (w.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * i);
+    }
+    bits
+}
+
+/// Bit `i` set iff `b[i] != 0` (`b` at most 64 long).
+#[inline(always)]
+pub(crate) fn nonzero_bits(b: &[u8]) -> u64 {
+    bits_where(b, |v| v != 0)
+}
+
+/// The tight bounding box of a mask in straight streaming passes: the
+/// first and last rows holding a pixel by OR-reducing rows from the top and
+/// from the bottom (vectorised, stopping at the first hit), then the first
+/// and last columns from the column-wise OR of the rows in between (one
+/// vectorised load-OR per 16 bytes into a row-sized accumulator).
 pub fn fast_bbox(mask: &Mask) -> Option<PixelBox> {
     let w = mask.width() as usize;
     if w == 0 {
         return None;
     }
     let data = mask.data();
-    let mut rows = data.chunks_exact(w).enumerate().filter(|(_, r)| any_set(r));
-    let (v_min, first_row) = rows.next()?;
-    let mut v_max = v_min;
-    let mut u_min = first_set(first_row).unwrap_or(0);
-    let mut u_max = last_set(first_row).map_or(0, |p| p + 1);
-    for (v, row) in rows {
-        v_max = v;
-        if u_min > 0
-            && let Some(p) = first_set(&row[..u_min])
-        {
-            u_min = p;
-        }
-        if u_max < w
-            && let Some(p) = last_set(&row[u_max..])
-        {
-            u_max += p + 1;
+    let v_min = data.chunks_exact(w).position(any_set)?;
+    let v_max = data.chunks_exact(w).rposition(any_set)? + 1;
+    let mut acc = vec![0u8; w];
+    for row in data[v_min * w..v_max * w].chunks_exact(w) {
+        for (a, &b) in acc.iter_mut().zip(row) {
+            *a |= b;
         }
     }
+    let u_min = first_set(&acc)?;
+    let u_max = last_set(&acc)? + 1;
     Some(PixelBox {
         u_min: u_min as u32,
         v_min: v_min as u32,
         u_max: u_max as u32,
-        v_max: v_max as u32 + 1,
+        v_max: v_max as u32,
     })
 }
 
