@@ -398,6 +398,7 @@ pub(crate) fn run(config: &Config, a: RunArgs) -> CliResult {
         .segmenter(segmenter)
         .localizer(config.localizer.build()?)
         .detector(config.detector.build(config.gripper)?)
+        .gripper(config.gripper)
         .arm(arm.clone())
         .config(pc)
         .observer(print_event)

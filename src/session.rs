@@ -96,6 +96,7 @@ impl SimSession {
             .segmenter(segmenter)
             .localizer(config.localizer.build()?)
             .detector(config.detector.build(config.gripper)?)
+            .gripper(config.gripper)
             .arm(SimArm::new(world.clone()).with_mu(config.sim.mu))
             .config(pipeline_config);
         if let Some(o) = observer {

@@ -23,6 +23,7 @@ use crate::detect::{GraspDetector, GraspIntent, GraspPurpose};
 use crate::dialogue::{Dialogue, ParserReply, SceneContext};
 use crate::error::{Error, Result, Stage};
 use crate::grasp::{Grasp, GraspTarget};
+use crate::gripper::Gripper;
 use crate::intent::IntentParser;
 use crate::localize::{Localization, Localizer};
 use crate::placing::{HeightMap, PlaceArea, plan_release};
@@ -273,6 +274,7 @@ pub struct LangGrasp {
     detector: Box<dyn GraspDetector>,
     arm: Box<dyn ArmBackend>,
     config: PipelineConfig,
+    gripper: Gripper,
     observer: Option<Observer>,
 }
 
@@ -298,10 +300,18 @@ pub struct LangGraspBuilder {
     detector: Option<Box<dyn GraspDetector>>,
     arm: Option<Box<dyn ArmBackend>>,
     config: PipelineConfig,
+    gripper: Gripper,
     observer: Option<Observer>,
 }
 
 impl LangGraspBuilder {
+    /// The gripper's geometry (default [`Gripper::default`]): the pipeline
+    /// uses it to keep the gripper clear of what is above a grasp when
+    /// lifting, and of what is under a release.
+    pub fn gripper(mut self, g: Gripper) -> Self {
+        self.gripper = g;
+        self
+    }
     /// The intent parser.
     pub fn parser(mut self, p: impl IntentParser + 'static) -> Self {
         self.parser = Some(Box::new(p));
@@ -352,6 +362,7 @@ impl LangGraspBuilder {
                 .ok_or(Error::MissingComponent("grasp detector"))?,
             arm: self.arm.ok_or(Error::MissingComponent("arm"))?,
             config: self.config,
+            gripper: self.gripper,
             observer: self.observer,
         })
     }
@@ -640,15 +651,19 @@ impl LangGrasp {
         for g in &mut grasps {
             g.target = Some(target.clone());
         }
+        // Remember the whole object's extent for placing / handing over.
+        let (centroid_world, centroid_height_m, shape) =
+            self.object_extent(&frame, &step.target, &det, &cam_to_world);
         // The first ranked grasp that passes the safety layer is executed.
         let arm_ws = self.arm.workspace();
         let mut first_violation = None;
         let mut safe = Vec::new();
         for (i, g) in grasps.iter().enumerate() {
             let gw = g.transformed(&cam_to_world);
+            let lift_m = self.free_lift(&frame, &gw, shape.as_ref());
             let cmd = ArmCommand::Grasp {
                 grasp: gw.clone(),
-                lift_m: self.config.lift_m,
+                lift_m,
                 motion: self.config.motion,
             };
             match self
@@ -671,9 +686,6 @@ impl LangGrasp {
                 });
             return Err(fail(Stage::Safety, v));
         }
-        // Remember the whole object's extent for placing / handing over.
-        let (centroid_world, centroid_height_m, shape) =
-            self.object_extent(&frame, &step.target, &det, &cam_to_world);
         // Execute the best safe grasp; a grasp that closed without holding
         // the item (slipped, missed, wrong part: what a gripper's width
         // feedback shows) is retried with the next one. Collisions are not.
@@ -733,6 +745,61 @@ impl LangGrasp {
             arm_pose: Some(grasp_world.pose),
             arm: Some(report),
         })
+    }
+
+    /// How far to lift after grasp `gw` (world frame): `lift_m`, or less
+    /// when the space above the item and the gripper was not seen free (a
+    /// shelf over it; see [`crate::placing::free_lift_m`]), but at least
+    /// [`MIN_LIFT_M`].
+    fn free_lift(
+        &self,
+        frame: &RgbdFrame,
+        gw: &Grasp,
+        shape: Option<&crate::placing::ItemShape>,
+    ) -> f32 {
+        let b = self
+            .gripper
+            .boxes(gw.width_m.min(self.gripper.max_opening_m), gw.depth_m);
+        let (mut lo, mut hi) = (
+            Vector2::repeat(f32::INFINITY),
+            Vector2::repeat(f32::NEG_INFINITY),
+        );
+        let mut top = f32::NEG_INFINITY;
+        for bx in [b.left_finger, b.right_finger, b.palm] {
+            for sx in [-1.0f32, 1.0] {
+                for sy in [-1.0f32, 1.0] {
+                    for sz in [-1.0f32, 1.0] {
+                        let c = bx.center
+                            + Vector3::new(
+                                sx * bx.half_extents.x,
+                                sy * bx.half_extents.y,
+                                sz * bx.half_extents.z,
+                            );
+                        let w = gw.pose * c;
+                        lo = lo.inf(&w.xy().coords);
+                        hi = hi.sup(&w.xy().coords);
+                        top = top.max(w.z);
+                    }
+                }
+            }
+        }
+        if let Some(s) = shape {
+            for p in &s.footprint {
+                lo = lo.inf(&p.coords);
+                hi = hi.sup(&p.coords);
+            }
+            top = top.max(s.top_z);
+        }
+        let free = crate::placing::free_lift_m(
+            frame,
+            lo.into(),
+            hi.into(),
+            top,
+            self.config.lift_m,
+            LIFT_MARGIN_M,
+        );
+        // At least enough to take the item off what it stands on.
+        free.max(MIN_LIFT_M.min(self.config.lift_m))
     }
 
     /// World centroid of the whole object, its height above the surface it
@@ -926,6 +993,11 @@ const CONTAINER_INSET_M: f32 = 0.02;
 /// Height above a destination's floor up to which seen points count as
 /// obstacles (higher ones are a shelf above, not in the way of a drop).
 const PLACE_REACH_M: f32 = 0.25;
+/// Least lift after a grasp, metres: the item must leave its support even
+/// where nothing above it was seen free.
+const MIN_LIFT_M: f32 = 0.005;
+/// Clearance kept under what is above a lifted item, metres.
+const LIFT_MARGIN_M: f32 = 0.01;
 /// Cell size of the release height map, metres.
 const PLACE_CELL_M: f32 = 0.01;
 

@@ -64,6 +64,8 @@ pub(crate) struct ItemShape {
     pub centre: Point2<f32>,
     /// Height of the surface the item stood on.
     pub bottom_z: f32,
+    /// Highest seen point of the item.
+    pub top_z: f32,
 }
 
 impl ItemShape {
@@ -77,11 +79,12 @@ impl ItemShape {
             Vector2::repeat(f32::INFINITY),
             Vector2::repeat(f32::NEG_INFINITY),
         );
-        let mut min_z = f32::INFINITY;
+        let (mut min_z, mut top_z) = (f32::INFINITY, f32::NEG_INFINITY);
         for p in points {
             lo = lo.inf(&p.xy().coords);
             hi = hi.sup(&p.xy().coords);
             min_z = min_z.min(p.z);
+            top_z = top_z.max(p.z);
         }
         let centre = Point2::from((lo + hi) * 0.5);
         let step = points.len().div_ceil(MAX_FOOTPRINT / 2).max(1);
@@ -96,6 +99,7 @@ impl ItemShape {
             footprint,
             centre,
             bottom_z,
+            top_z,
         })
     }
 }
@@ -318,6 +322,70 @@ impl HeightMap {
     }
 }
 
+/// How far the gripper and a grasped item can rise straight up through
+/// space the camera saw to be free, capped at `max_lift_m`.
+///
+/// `lo`–`hi` is the horizontal box of the item and the gripper at the
+/// grasp (grown by `margin_m`), `top_z` the highest point of either. The
+/// slab the lift sweeps, heights `top_z … top_z + h`, is sampled every
+/// centimetre; a sample `p` is *seen free* when the camera's ray to it
+/// reaches beyond it, `depth(π(p)) ≥ z_cam(p) − 1 cm` (no reading, or
+/// outside the image: not contradicted). The first height with a sample
+/// that is not seen free — behind a shelf's front edge, under a board
+/// seen from above — bounds the lift, less `margin_m`:
+///
+/// `lift = clamp(h_blocked − margin_m, 0, max_lift_m)`.
+pub(crate) fn free_lift_m(
+    frame: &RgbdFrame,
+    lo: Point2<f32>,
+    hi: Point2<f32>,
+    top_z: f32,
+    max_lift_m: f32,
+    margin_m: f32,
+) -> f32 {
+    const STEP_M: f32 = 0.01;
+    const TOLERANCE_M: f32 = 0.01;
+    let max_lift_m = if max_lift_m.is_finite() {
+        max_lift_m.max(0.0)
+    } else {
+        0.0
+    };
+    let (lo, hi) = (
+        lo - Vector2::repeat(margin_m),
+        hi + Vector2::repeat(margin_m),
+    );
+    let span = hi - lo;
+    if !(span.x.is_finite() && span.y.is_finite() && top_z.is_finite()) {
+        return 0.0;
+    }
+    let nx = ((span.x / STEP_M).ceil() as usize + 1).min(200);
+    let ny = ((span.y / STEP_M).ceil() as usize + 1).min(200);
+    let levels = ((max_lift_m + margin_m) / STEP_M).ceil() as usize + 1;
+    let world_to_cam = frame.camera_to_world.inverse();
+    let k = &frame.intrinsics;
+    for l in 0..levels.min(100) {
+        let z = top_z + 0.005 + l as f32 * STEP_M;
+        for j in 0..ny {
+            for i in 0..nx {
+                let p = Point3::new(lo.x + i as f32 * STEP_M, lo.y + j as f32 * STEP_M, z);
+                let c = world_to_cam * p;
+                let Some((u, v)) = k.project_to_pixel(&c) else {
+                    continue;
+                };
+                if frame
+                    .depth
+                    .depth_m(u, v)
+                    .is_some_and(|d| d < c.z - TOLERANCE_M)
+                {
+                    let blocked = l as f32 * STEP_M;
+                    return (blocked - margin_m).clamp(0.0, max_lift_m);
+                }
+            }
+        }
+    }
+    max_lift_m
+}
+
 /// The chosen release.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Release {
@@ -538,6 +606,50 @@ mod tests {
         assert!(
             yaw.abs() > 0.5,
             "yaw {yaw} keeps the fingertip over the wall"
+        );
+    }
+
+    #[test]
+    fn lift_stops_under_a_shelf_and_is_full_in_the_open() {
+        // The camera looks straight down from z = 1. The item's box is
+        // |x|, |y| ≤ 0.03 with its top at 0.25; margin 1 cm.
+        let (lo, hi) = (Point2::new(-0.03, -0.03), Point2::new(0.03, 0.03));
+        let lift = |surface: &dyn Fn(f32, f32) -> f32| {
+            let frame = frame_of(|x, y| {
+                if x.abs() < 0.03 && y.abs() < 0.03 {
+                    surface(x, y).max(0.25)
+                } else {
+                    surface(x, y)
+                }
+            });
+            free_lift_m(&frame, lo, hi, 0.25, 0.10, 0.01)
+        };
+        // In the open: the full lift.
+        assert!((lift(&|_, _| 0.0) - 0.10).abs() < 1e-6);
+        // A board seen from above over the item hides the space above it:
+        // nothing is known free, no lift.
+        assert_eq!(lift(&|x, _| if x.abs() < 0.2 { 0.32 } else { 0.0 }), 0.0);
+        // A taller neighbour inside the margin hides part of the slab...
+        assert_eq!(
+            lift(&|x, _| if (0.033..0.06).contains(&x) {
+                0.30
+            } else {
+                0.0
+            }),
+            0.0
+        );
+        // ...a lower one does not, nor a taller one beyond the margin.
+        assert!(
+            (lift(&|x, _| if (0.033..0.06).contains(&x) {
+                0.20
+            } else {
+                0.0
+            }) - 0.10)
+                .abs()
+                < 1e-6
+        );
+        assert!(
+            (lift(&|x, _| if (0.06..0.09).contains(&x) { 0.30 } else { 0.0 }) - 0.10).abs() < 1e-6
         );
     }
 
