@@ -12,7 +12,10 @@
 # AddressSanitizer (cargo-fuzz's default); set FUZZ_SANITIZER=none to build
 # without it (faster to build and run, finds panics and aborts only).
 # The corpus grows in fuzz/corpus/TARGET (git-ignored); fuzz/seeds/TARGET holds
-# the committed seed inputs; crashes land in fuzz/artifacts/TARGET.
+# the committed seed inputs and fuzz/regressions/TARGET the inputs of past
+# findings (both replayed at the start of every run); crashes land in
+# fuzz/artifacts/TARGET. FUZZ_LOG_DIR=DIR keeps each target's libFuzzer log
+# as DIR/TARGET.log (otherwise only the summary is kept).
 # Exit status: 0 when every target ran clean, 1 when any crashed or failed.
 set -uo pipefail
 
@@ -59,16 +62,25 @@ for t in "${TARGETS[@]}"; do
         limit="-max_total_time=$SECONDS_PER_TARGET"
     fi
     [ -n "${FUZZ_SEED:-}" ] && limit="$limit -seed=$FUZZ_SEED"
-    log="$(mktemp)"
+    inputs=("corpus/$t" "seeds/$t")
+    [ -d "regressions/$t" ] && inputs+=("regressions/$t")
+    if [ -n "${FUZZ_LOG_DIR:-}" ]; then
+        mkdir -p "$FUZZ_LOG_DIR"
+        log="$FUZZ_LOG_DIR/$t.log"
+    else
+        log="$(mktemp)"
+    fi
     # shellcheck disable=SC2046
-    cargo fuzz run -O --sanitizer "$SANITIZER" "$t" "corpus/$t" "seeds/$t" -- \
+    cargo fuzz run -O --sanitizer "$SANITIZER" "$t" "${inputs[@]}" -- \
         $limit -max_len=65536 -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 $(dict_for "$t") \
         >"$log" 2>&1
     rc=$?
-    runs="$(grep -Eo 'Done [0-9]+ runs' "$log" | tail -1 | grep -Eo '[0-9]+')"
+    done_line="$(grep -Eo 'Done [0-9]+ runs in [0-9]+ second' "$log" | tail -1)"
+    runs="$(echo "$done_line" | grep -Eo 'Done [0-9]+' | grep -Eo '[0-9]+')"
+    secs="$(echo "$done_line" | grep -Eo 'in [0-9]+' | grep -Eo '[0-9]+')"
     [ -z "$runs" ] && runs="$(grep -Eo 'stat::number_of_executed_units: *[0-9]+' "$log" | tail -1 | grep -Eo '[0-9]+$')"
     if [ "$rc" -eq 0 ]; then
-        RESULT[$t]="ok      ${runs:-?} executions"
+        RESULT[$t]="ok      ${runs:-?} executions${secs:+ in $secs s}"
     else
         status=1
         artifact="$(grep -Eo 'artifacts/[^ ]+' "$log" | tail -1)"
@@ -76,7 +88,7 @@ for t in "${TARGETS[@]}"; do
         tail -40 "$log" >&2
     fi
     echo "$t: ${RESULT[$t]}" >&2
-    rm -f "$log"
+    [ -z "${FUZZ_LOG_DIR:-}" ] && rm -f "$log"
 done
 
 echo
