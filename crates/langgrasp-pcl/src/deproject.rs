@@ -14,7 +14,7 @@
 //! is given, its colour.
 
 use crate::error::PclError;
-use crate::morph::{RunMask, bits_where, for_each_run, ones_from};
+use crate::morph::{RunMask, for_each_bit_run, for_each_run, in_range_bits_u16};
 use langgrasp_core::{CameraIntrinsics, DepthImage, Mask, PointCloud, RgbImage};
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -618,30 +618,58 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
     // Output cursor (relative to `n0`).
     let mut n = 0usize;
     let mut mruns: Vec<[usize; 2]> = Vec::new();
+    let mut stretches: Vec<[usize; 2]> = Vec::new();
     for (v, spans) in runs.rows() {
         let (Some(first), Some(last)) = (spans.first(), spans.last()) else {
             continue;
         };
         let ry = ((f64::from(v) - k.cy) / k.fy) as f32;
         let row = v as usize * w;
+        // Fetch the source pixels of the row after next ahead of time:
+        // every row of a region starts in a new page, where the hardware
+        // prefetcher would wait for a few misses before streaming.
+        {
+            let ahead = row + 2 * w;
+            let (lo, hi) = (ahead + first[0] as usize, ahead + last[1] as usize);
+            prefetch_range(data.get(lo..hi).unwrap_or(&[]));
+            if COLOR {
+                prefetch_range(raw.get(3 * lo..3 * hi).unwrap_or(&[]));
+            }
+            if TARGET {
+                prefetch_range(tmask.get(lo..hi).unwrap_or(&[]));
+            }
+        }
+        // The row's stretches of accepted depth, `[p0, p1)` as image pixel
+        // indices, then each channel in its own tight loop over them.
+        stretches.clear();
+        for s in spans {
+            let (a, b) = (row + s[0] as usize, row + s[1] as usize);
+            let mut chunks = data[a..b].chunks(64);
+            let bits = |_| chunks.next().map_or(0, |c| valid_bits(c, lim));
+            for_each_bit_run(b - a, bits, |s0, s1| stretches.push([a + s0, a + s1]));
+        }
         let col0 = row + rays.c0;
-        if TARGET {
+        let mut o = n;
+        for &[p0, p1] in &stretches {
+            write_points(&mut pts[o..], data, rays, p0, p1, p0 - col0, ry, lim.scale);
+            o += p1 - p0;
+        }
+        for &[p0, p1] in &stretches {
+            pixels.extend(p0 as u32..p1 as u32);
+        }
+        if COLOR && let Some(c) = colors.as_mut() {
+            for &[p0, p1] in &stretches {
+                c.extend_from_slice(&cols[p0..p1]);
+            }
+        }
+        if TARGET && let Some(t) = target.as_mut() {
             mruns.clear();
             let (lo, hi) = (row + first[0] as usize, row + last[1] as usize);
             for_each_run(&tmask[lo..hi], |a, b| mruns.push([lo + a, lo + b]));
-        }
-        let mut mi = 0usize;
-        // Writes one stretch `[p0, p1)` (image pixel indices) at `n`.
-        let mut emit = |p0: usize, p1: usize| {
-            let len = p1 - p0;
-            write_points(&mut pts[n..], data, rays, p0, p1, p0 - col0, ry, lim.scale);
-            pixels.extend(p0 as u32..p1 as u32);
-            if COLOR && let Some(c) = colors.as_mut() {
-                c.extend_from_slice(&cols[p0..p1]);
-            }
-            if TARGET && let Some(t) = target.as_mut() {
-                // Target runs ending before the stretch are done with; a
-                // run reaching past it may still meet the next stretch.
+            // Merge the target runs with the stretches: each overlap is a
+            // range of point indices.
+            let (mut mi, mut o) = (0usize, n0 + n);
+            for &[p0, p1] in &stretches {
                 while let Some(&[m0, m1]) = mruns.get(mi) {
                     if m1 <= p0 {
                         mi += 1;
@@ -650,55 +678,39 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
                     if m0 >= p1 {
                         break;
                     }
-                    let base = n0 + n;
-                    let (lo, hi) = (base + (m0.max(p0) - p0), base + (m1.min(p1) - p0));
+                    let (lo, hi) = (o + (m0.max(p0) - p0), o + (m1.min(p1) - p0));
                     t.extend(lo as u32..hi as u32);
                     if m1 > p1 {
                         break;
                     }
                     mi += 1;
                 }
-            }
-            n += len;
-        };
-        for s in spans {
-            let (a, b) = (row + s[0] as usize, row + s[1] as usize);
-            // `open`: the start of a stretch still running at the end of the
-            // previous 64-pixel chunk.
-            let mut open: Option<usize> = None;
-            for (ci, chunk) in data[a..b].chunks(64).enumerate() {
-                let off = a + 64 * ci;
-                let bits = valid_bits(chunk, lim);
-                let mut j = 0u32;
-                loop {
-                    if let Some(s0) = open {
-                        // The stretch ends at the first rejected pixel at or
-                        // after `j` (bits past the chunk's end read as rejected).
-                        let e = (!bits & ones_from(j)).trailing_zeros();
-                        if e == 64 {
-                            break; // runs on into the next chunk
-                        }
-                        emit(s0, off + e as usize);
-                        open = None;
-                        j = e;
-                    }
-                    let next = bits & ones_from(j);
-                    if next == 0 {
-                        break;
-                    }
-                    j = next.trailing_zeros();
-                    open = Some(off + j as usize);
-                }
-            }
-            if let Some(s0) = open {
-                emit(s0, b);
+                o += p1 - p0;
             }
         }
+        n = o;
     }
     // SAFETY: `write_points` initialised `n .. n + len` of the points' spare
     // capacity for every stretch before the cursor passed it, so `0..n` of
     // it is initialised (and `n ≤ runs.count() < cap`).
     unsafe { points.set_len(n0 + n) };
+}
+
+/// Hints the cache lines of `s` into the cache (a no-op off `x86_64`).
+#[inline(always)]
+fn prefetch_range<T>(s: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let (p, bytes) = (s.as_ptr().cast::<i8>(), std::mem::size_of_val(s));
+        for off in (0..bytes).step_by(64) {
+            // SAFETY: a prefetch is only a hint; it never faults and the
+            // address is inside `s` anyway.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(off)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = s;
 }
 
 /// Column ray factors `(u − cx)/fx` for the columns `c0 ..` the spans
@@ -824,5 +836,71 @@ unsafe fn points_sse2(
 /// Bit `i` set iff raw unit `d[i]` (`i < 64`) is accepted.
 #[inline(always)]
 fn valid_bits(d: &[u16], lim: Limits) -> u64 {
-    bits_where(d, |x| x.wrapping_sub(lim.dmin) <= lim.span)
+    in_range_bits_u16(d, lim.dmin, lim.span)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The unfiltered fast path (stretches, block writes, SIMD kernel, run
+    /// merge for the target) gives bit for bit what the per-pixel cursor
+    /// loop of the filtered path gives with a filter that keeps everything,
+    /// on random frames whose spans reach the last pixels of the image.
+    #[test]
+    fn fast_path_matches_the_pixel_loop() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for (w, h) in [(1u32, 1u32), (7, 5), (64, 3), (131, 9)] {
+            let k = CameraIntrinsics::new(w, h, 50.0, 51.0, w as f64 / 2.0, h as f64 / 2.0)
+                .expect("intrinsics");
+            for _ in 0..25 {
+                let n = (w * h) as usize;
+                let data: Vec<u16> = (0..n)
+                    .map(|_| match next() % 5 {
+                        0 => 0,
+                        _ => (next() % 3000) as u16,
+                    })
+                    .collect();
+                let depth = DepthImage::new(w, h, data, 0.001).expect("depth");
+                let raw: Vec<u8> = (0..3 * n).map(|_| next() as u8).collect();
+                let rgb = RgbImage::from_raw(w, h, raw).expect("rgb");
+                let region = Mask::from_fn(w, h, |_, _| next() % 4 != 0);
+                let target = Mask::from_fn(w, h, |_, _| next() % 3 == 0);
+                let runs = RunMask::from_mask(&region);
+                let range = match next() % 3 {
+                    0 => DepthRange::default(),
+                    1 => DepthRange::new(0.5, 2.0).expect("range"),
+                    _ => DepthRange::new(3.5, 4.0).expect("range"),
+                };
+                for (c, t) in [(None, None), (Some(&rgb), Some(&target))] {
+                    let fast = deproject_spans(&depth, &k, c, range, &runs, t);
+                    let slow = deproject_spans_where::<_, true>(
+                        &depth,
+                        &k,
+                        c,
+                        range,
+                        &runs,
+                        t,
+                        |_, _, _| true,
+                    );
+                    assert_eq!(fast.cloud.pixels, slow.cloud.pixels);
+                    assert_eq!(fast.cloud.colors, slow.cloud.colors);
+                    assert_eq!(fast.target, slow.target);
+                    let bits = |c: &PointCloud| -> Vec<[u32; 3]> {
+                        c.points
+                            .iter()
+                            .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+                            .collect()
+                    };
+                    assert_eq!(bits(&fast.cloud), bits(&slow.cloud));
+                }
+            }
+        }
+    }
 }

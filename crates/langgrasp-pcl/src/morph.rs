@@ -380,6 +380,8 @@ trait Dist: Copy + Ord {
     fn index(self) -> usize;
     /// `r` (known to fit).
     fn from_radius(r: u32) -> Self;
+    /// Bit `i` set iff `x[i] ≤ lim` (`x` at most 64 long).
+    fn le_bits(x: &[Self], lim: Self) -> u64;
 }
 
 impl Dist for u8 {
@@ -396,6 +398,10 @@ impl Dist for u8 {
     fn from_radius(r: u32) -> Self {
         u8::try_from(r).unwrap_or(u8::MAX)
     }
+    #[inline(always)]
+    fn le_bits(x: &[Self], lim: Self) -> u64 {
+        le_bits_u8(x, lim)
+    }
 }
 
 impl Dist for u16 {
@@ -411,6 +417,10 @@ impl Dist for u16 {
     }
     fn from_radius(r: u32) -> Self {
         u16::try_from(r).unwrap_or(u16::MAX)
+    }
+    #[inline(always)]
+    fn le_bits(x: &[Self], lim: Self) -> u64 {
+        in_range_bits_u16(x, 0, lim)
     }
 }
 
@@ -476,7 +486,7 @@ fn dilate_with<D: Dist>(mask: &Mask, bb: PixelBox, se: &StructuringElement) -> R
         let row_begin = out.spans.len();
         // The columns within reach (`d ≤ r`) as bits, 64 at a time.
         let mut chunks = drow.chunks(64);
-        let near = |_| chunks.next().map_or(0, |c| bits_where(c, |d| d <= rd));
+        let near = |_| chunks.next().map_or(0, |c| D::le_bits(c, rd));
         for_each_bit_run(bw, near, |s, e| {
             // Left reach: max over x' ∈ [s, min(e, s + r + 1)) of w(d(x')) − (x' − s).
             let mut left = 0u32;
@@ -578,6 +588,7 @@ pub(crate) fn ones_from(j: u32) -> u64 {
 /// Bit `i` set iff `flag(x[i])` (`x` at most 64 long, later bits clear):
 /// the flags as 0/1 bytes (a vectorised compare), gathered eight at a time
 /// by a multiply that moves byte `k`'s low bit to bit `56 + k`.
+#[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
 pub(crate) fn bits_where<T: Copy>(x: &[T], flag: impl Fn(T) -> bool) -> u64 {
     let mut flags = [0u8; 64];
@@ -595,7 +606,98 @@ pub(crate) fn bits_where<T: Copy>(x: &[T], flag: impl Fn(T) -> bool) -> u64 {
 /// Bit `i` set iff `b[i] != 0` (`b` at most 64 long).
 #[inline(always)]
 pub(crate) fn nonzero_bits(b: &[u8]) -> u64 {
-    bits_where(b, |v| v != 0)
+    !le_bits_u8(b, 0) & low_bits(b.len())
+}
+
+/// `u64` with bits `0..n` set (`n ≤ 64`).
+#[inline(always)]
+fn low_bits(n: usize) -> u64 {
+    u64::MAX.checked_shr(64 - n as u32).unwrap_or(0)
+}
+
+/// Bit `i` set iff `x[i] ≤ lim` (`x` at most 64 long, later bits clear).
+#[inline(always)]
+pub(crate) fn le_bits_u8(x: &[u8], lim: u8) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if let Some(full) = x.first_chunk::<64>() {
+            return simd::le_bits_u8(full, lim);
+        }
+        let mut pad = [0u8; 64];
+        pad[..x.len()].copy_from_slice(x);
+        simd::le_bits_u8(&pad, lim) & low_bits(x.len())
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    bits_where(x, |v| v <= lim)
+}
+
+/// Bit `i` set iff `x[i] − off ≤ lim` in wrapping `u16` arithmetic, i.e.
+/// `x[i] ∈ [off, off + lim]` (`x` at most 64 long, later bits clear).
+#[inline(always)]
+pub(crate) fn in_range_bits_u16(x: &[u16], off: u16, lim: u16) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if let Some(full) = x.first_chunk::<64>() {
+            return simd::in_range_bits_u16(full, off, lim);
+        }
+        let mut pad = [0u16; 64];
+        pad[..x.len()].copy_from_slice(x);
+        simd::in_range_bits_u16(&pad, off, lim) & low_bits(x.len())
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    bits_where(x, |v| v.wrapping_sub(off) <= lim)
+}
+
+/// SSE2 compare-and-`movemask` kernels (SSE2 is part of every `x86_64`
+/// target): 16 bytes or 8 words per compare, 16 bits per `movemask`.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::{
+        __m128i, _mm_cmpeq_epi8, _mm_cmpeq_epi16, _mm_loadu_si128, _mm_movemask_epi8,
+        _mm_packs_epi16, _mm_set1_epi8, _mm_set1_epi16, _mm_setzero_si128, _mm_sub_epi16,
+        _mm_subs_epu8, _mm_subs_epu16,
+    };
+
+    /// Bit `i` set iff `x[i] ≤ lim`: `x ≤ lim ⇔ x −sat lim = 0`.
+    #[inline(always)]
+    pub(super) fn le_bits_u8(x: &[u8; 64], lim: u8) -> u64 {
+        let mut bits = 0u64;
+        // SAFETY: SSE2 is enabled on every `x86_64` target (the intrinsics
+        // are `unsafe` only for their target-feature attribute); the four
+        // unaligned 16-byte loads lie inside `x`.
+        unsafe {
+            let (l, zero) = (_mm_set1_epi8(lim as i8), _mm_setzero_si128());
+            for i in 0..4 {
+                let v = _mm_loadu_si128(x.as_ptr().add(16 * i).cast::<__m128i>());
+                let le = _mm_cmpeq_epi8(_mm_subs_epu8(v, l), zero);
+                bits |= u64::from(_mm_movemask_epi8(le) as u16) << (16 * i);
+            }
+        }
+        bits
+    }
+
+    /// Bit `i` set iff `x[i] − off ≤ lim` (wrapping subtraction, unsigned
+    /// compare as `(x − off) −sat lim = 0`).
+    #[inline(always)]
+    pub(super) fn in_range_bits_u16(x: &[u16; 64], off: u16, lim: u16) -> u64 {
+        let mut bits = 0u64;
+        // SAFETY: as above; the eight unaligned 16-byte loads lie inside `x`.
+        unsafe {
+            let (o, l) = (_mm_set1_epi16(off as i16), _mm_set1_epi16(lim as i16));
+            let zero = _mm_setzero_si128();
+            let ok = |p: *const u16| {
+                let v = _mm_sub_epi16(_mm_loadu_si128(p.cast::<__m128i>()), o);
+                _mm_cmpeq_epi16(_mm_subs_epu16(v, l), zero)
+            };
+            for i in 0..4 {
+                let p = x.as_ptr().add(16 * i);
+                // 0 / -1 words packed to 0 / -1 bytes, one bit per pixel.
+                let both = _mm_packs_epi16(ok(p), ok(p.add(8)));
+                bits |= u64::from(_mm_movemask_epi8(both) as u16) << (16 * i);
+            }
+        }
+        bits
+    }
 }
 
 /// The tight bounding box of a mask in straight streaming passes: the
@@ -710,4 +812,78 @@ pub fn dilate_reference(mask: &Mask, se: &StructuringElement) -> Mask {
         }
         false
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bit-mask kernels agree with their scalar definitions at every
+    /// length (partial chunks included) and on values around the limits.
+    #[test]
+    fn bit_kernels_match_their_definitions() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for len in 0..=64usize {
+            for _ in 0..20 {
+                let b: Vec<u8> = (0..len).map(|_| (next() % 6) as u8).collect();
+                let lim = (next() % 5) as u8;
+                let want = |f: &dyn Fn(usize) -> bool| {
+                    (0..len).fold(0u64, |m, i| m | (u64::from(f(i)) << i))
+                };
+                assert_eq!(le_bits_u8(&b, lim), want(&|i| b[i] <= lim));
+                assert_eq!(nonzero_bits(&b), want(&|i| b[i] != 0));
+                let w: Vec<u16> = (0..len)
+                    .map(|_| match next() % 4 {
+                        0 => 0,
+                        1 => u16::MAX,
+                        _ => (next() % 2000) as u16,
+                    })
+                    .collect();
+                let (off, span) = ((next() % 1000) as u16, (next() % 1500) as u16);
+                assert_eq!(
+                    in_range_bits_u16(&w, off, span),
+                    want(&|i| w[i].wrapping_sub(off) <= span)
+                );
+            }
+        }
+    }
+
+    /// `for_each_run` finds exactly the maximal non-zero runs, across
+    /// chunk boundaries and at both ends.
+    #[test]
+    fn runs_match_a_byte_scan() {
+        let mut s = 7u64;
+        for len in [0usize, 1, 63, 64, 65, 127, 128, 129, 300] {
+            for density in [0u64, 1, 5, 9, 10] {
+                let row: Vec<u8> = (0..len)
+                    .map(|_| {
+                        s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                        u8::from((s >> 33) % 10 < density) * 3
+                    })
+                    .collect();
+                let mut got = Vec::new();
+                for_each_run(&row, |a, b| got.push((a, b)));
+                let mut want = Vec::new();
+                let mut i = 0;
+                while i < len {
+                    if row[i] != 0 {
+                        let a = i;
+                        while i < len && row[i] != 0 {
+                            i += 1;
+                        }
+                        want.push((a, i));
+                    } else {
+                        i += 1;
+                    }
+                }
+                assert_eq!(got, want, "len {len} density {density}");
+            }
+        }
+    }
 }
