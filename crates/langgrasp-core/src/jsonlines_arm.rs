@@ -402,6 +402,9 @@ type Delivery = std::result::Result<Map<String, Value>, Fault>;
 struct Router {
     pending: Mutex<HashMap<u64, SyncSender<Delivery>>>,
     fault: Mutex<Option<Fault>>,
+    /// Set when the driver's output ended (also after an earlier fault,
+    /// which stays the one reported): nothing can be answered any more.
+    closed: AtomicBool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -520,10 +523,12 @@ fn reader_loop(stream: impl Read, router: Arc<Router>) {
 fn route(router: &Router, read: std::io::Result<Option<bool>>, buf: &[u8]) -> bool {
     match read {
         Ok(None) => {
+            router.closed.store(true, Ordering::Release);
             router.fault_all(Fault::Closed { read_error: None });
             false
         }
         Err(e) => {
+            router.closed.store(true, Ordering::Release);
             router.fault_all(Fault::Closed {
                 read_error: Some(e.to_string()),
             });
@@ -836,7 +841,7 @@ impl Link {
     ) -> std::result::Result<Map<String, Value>, Failed> {
         // After a fault only `stop` may still go out (unless the link is gone).
         if let Some(f) = lock(&self.router.fault).clone()
-            && (op != "stop" || matches!(f, Fault::Closed { .. }))
+            && (op != "stop" || self.router.closed.load(Ordering::Acquire))
         {
             return Err(self.fault_error(op, f).into());
         }
@@ -849,6 +854,15 @@ impl Link {
         line.push('\n');
         let (tx, rx) = mpsc::sync_channel(1);
         lock(&self.router.pending).insert(id, tx);
+        // The stream may have ended since the check above, after the
+        // reader failed every request in flight: nothing will answer this one.
+        if self.router.closed.load(Ordering::Acquire) {
+            lock(&self.router.pending).remove(&id);
+            let f = lock(&self.router.fault)
+                .clone()
+                .unwrap_or(Fault::Closed { read_error: None });
+            return Err(self.fault_error(op, f).into());
+        }
         let sent = {
             let mut w = lock(&self.writer);
             match w.as_mut() {
@@ -1447,7 +1461,7 @@ impl JsonLinesArm {
     /// After a failure: tell the arm to stop (unless the link is gone),
     /// ignoring the result.
     fn stop_after_failure(&self, link: &Link) {
-        if matches!(*lock(&link.router.fault), Some(Fault::Closed { .. })) {
+        if link.router.closed.load(Ordering::Acquire) {
             return;
         }
         let _ = link.stop(&self.config);
@@ -1676,6 +1690,23 @@ mod tests {
         );
         let ops: Vec<_> = lock(&sent).iter().map(|v| v["op"].clone()).collect();
         assert_eq!(ops, [json!("hello"), json!("open"), json!("stop")]);
+
+        // A wrong id, then the driver hangs up when told to stop: from then
+        // on nothing is sent, not even a stop, and the first fault is the
+        // one reported.
+        let (d, sent) = scripted(&[&hello, "{\"id\":99,\"ok\":true}\n"]);
+        let arm = JsonLinesArm::connect(JsonLinesArmConfig::new(Transport::InMemory(d))).unwrap();
+        assert!(arm.execute(&ArmCommand::Open).is_err());
+        assert_eq!(lock(&sent).len(), 3, "hello, open, stop");
+        let e = arm.stop().unwrap_err();
+        assert!(
+            matches!(
+                e.downcast_backend::<JsonLinesError>(),
+                Some(JsonLinesError::WrongId { got: 99, .. })
+            ),
+            "{e}"
+        );
+        assert_eq!(lock(&sent).len(), 3, "nothing sent after the hang-up");
     }
 
     #[test]
