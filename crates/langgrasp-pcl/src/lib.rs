@@ -21,6 +21,7 @@
 pub mod cluster;
 pub mod deproject;
 pub mod error;
+mod grid;
 pub mod localize;
 pub mod morph;
 pub mod normals;

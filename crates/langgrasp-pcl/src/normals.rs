@@ -9,11 +9,13 @@
 //! camera sits at the origin of the camera frame, so pass
 //! `Point3::origin()` for a cloud in the camera frame).
 //!
-//! Neighbourhoods come from a kiddo `ImmutableKdTree` (balanced, tolerant
-//! of the many equal coordinates of quantised depth). Points are processed
-//! in parallel with rayon.
+//! Neighbourhoods come from the exact uniform-grid search of
+//! `crate::grid` (dense surface clouds: a few contiguous cell ranges per
+//! query), or from a kiddo `ImmutableKdTree` for clouds spread too thinly
+//! for a dense grid. Points are processed in parallel with rayon.
 
 use crate::error::{PclError, check_cloud};
+use crate::grid::{Scratch, grid_for_knn};
 use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use langgrasp_core::PointCloud;
@@ -221,46 +223,65 @@ fn estimate(
         cloud.normals = Some(Vec::new());
         return Ok(());
     }
-    let tree = build_tree(&cloud.points)?;
     let points = &cloud.points;
     let (r2, k) = match search {
         Search::Knn(k) => (f32::INFINITY, k),
         // Open3D's hybrid search: the `max_nn` nearest within the radius.
         Search::Hybrid { r2, max_nn } => (r2, max_nn),
     };
-    let knn = Knn::new(&tree, points, k);
-    let normals: Vec<Vector3<f32>> = points
-        .par_iter()
-        .with_min_len(256)
-        .map_init(
-            || Vec::with_capacity(k.get()),
-            |found, p| {
-                knn.query_within_into(&[p.x, p.y, p.z], r2, k.get(), found);
-                let n = pca_normal_of(points, found.iter().map(|&(_, i)| i), p)
-                    .unwrap_or_else(|| fallback(p, &viewpoint));
-                orient(n, p, &viewpoint)
-            },
-        )
-        .collect();
+    let normals: Vec<Vector3<f32>> = if let Some(grid) = grid_for_knn(points, k.get(), r2) {
+        // Queries in grid order (neighbouring queries share cells in
+        // cache), results scattered back to the cloud's order.
+        let sorted: Vec<Vector3<f32>> = (0..grid.len() as u32)
+            .into_par_iter()
+            .with_min_len(256)
+            .map_init(Scratch::default, |sc, s| {
+                grid.knn_of(s, k.get(), r2, sc);
+                let p = Point3::from(grid.point(s));
+                normal_at(&p, sc.found.iter().map(|&(_, t)| grid.point(t)), &viewpoint)
+            })
+            .collect();
+        let mut normals = vec![Vector3::zeros(); sorted.len()];
+        for (s, n) in sorted.into_iter().enumerate() {
+            normals[grid.id(s as u32) as usize] = n;
+        }
+        normals
+    } else {
+        let tree = build_tree(points)?;
+        let knn = Knn::new(&tree, points, k);
+        points
+            .par_iter()
+            .with_min_len(256)
+            .map_init(
+                || Vec::with_capacity(k.get()),
+                |found, p| {
+                    knn.query_within_into(&[p.x, p.y, p.z], r2, k.get(), found);
+                    let nbs = found
+                        .iter()
+                        .filter_map(|&(_, i)| points.get(i as usize).map(|q| [q.x, q.y, q.z]));
+                    normal_at(p, nbs, &viewpoint)
+                },
+            )
+            .collect()
+    };
     cloud.normals = Some(normals);
     Ok(())
 }
 
 /// The smallest-eigenvalue eigenvector of the covariance of the points
-/// `idx` (see the module docs), or `None` when it is degenerate (fewer than
+/// `nbs` (see the module docs), or `None` when it is degenerate (fewer than
 /// 3 points, all at one place, or non-finite).
 ///
 /// The 3 × 3 covariance is accumulated relative to `origin` (small numbers,
 /// no cancellation) and solved in closed form by [`smallest_eigenvector`].
-pub(crate) fn pca_normal_of(
-    points: &[Point3<f32>],
-    idx: impl Iterator<Item = u32>,
+pub(crate) fn pca_normal(
+    nbs: impl Iterator<Item = [f32; 3]>,
     origin: &Point3<f32>,
 ) -> Option<Vector3<f32>> {
     // Sums of d and of the six distinct entries of d dᵀ.
     let (mut s, mut o, mut m) = ([0f32; 3], [0f32; 6], 0u32);
-    for i in idx {
-        let d = points.get(i as usize)? - origin;
+    for q in nbs {
+        let d = Vector3::new(q[0] - origin.x, q[1] - origin.y, q[2] - origin.z);
         s[0] += d.x;
         s[1] += d.y;
         s[2] += d.z;
@@ -349,6 +370,17 @@ pub(crate) fn smallest_eigenvector(m: [f64; 6]) -> Option<Vector3<f64>> {
     let n = eig.eigenvectors.column(imin).into_owned();
     let len = n.norm();
     (len.is_finite() && len > 0.0).then(|| n / len)
+}
+
+/// The oriented normal at `p` from its neighbourhood `nbs`.
+#[inline]
+fn normal_at(
+    p: &Point3<f32>,
+    nbs: impl Iterator<Item = [f32; 3]>,
+    viewpoint: &Point3<f32>,
+) -> Vector3<f32> {
+    let n = pca_normal(nbs, p).unwrap_or_else(|| fallback(p, viewpoint));
+    orient(n, p, viewpoint)
 }
 
 fn fallback(p: &Point3<f32>, viewpoint: &Point3<f32>) -> Vector3<f32> {

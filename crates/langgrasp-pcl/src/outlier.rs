@@ -1,6 +1,7 @@
 //! Statistical outlier removal (Open3D's `remove_statistical_outlier`).
 
 use crate::error::{PclError, check_cloud};
+use crate::grid::{Scratch, grid_for_knn};
 use crate::normals::{Knn, build_tree};
 use langgrasp_core::PointCloud;
 use rayon::prelude::*;
@@ -44,21 +45,42 @@ pub fn remove_statistical_outliers(
     let Some(k) = NonZero::new(nb_neighbors) else {
         return Err(PclError::param("nb_neighbors", "must be positive"));
     };
-    let tree = build_tree(&cloud.points)?;
-    let knn = Knn::new(&tree, &cloud.points, k);
-    let mean_dist: Vec<f64> = cloud
-        .points
-        .par_iter()
-        .with_min_len(256)
-        .map_init(
-            || Vec::with_capacity(k.get()),
-            |nn, p| {
-                knn.query_within_into(&[p.x, p.y, p.z], f32::INFINITY, k.get(), nn);
-                let s: f32 = nn.iter().map(|n| n.0.sqrt()).sum();
-                f64::from(s) / nn.len().max(1) as f64
-            },
-        )
-        .collect();
+    let mean_of = |nn: &[(f32, u32)]| {
+        let s: f32 = nn.iter().map(|n| n.0.sqrt()).sum();
+        f64::from(s) / nn.len().max(1) as f64
+    };
+    let mean_dist: Vec<f64> =
+        if let Some(grid) = grid_for_knn(&cloud.points, k.get(), f32::INFINITY) {
+            // Queries in grid order, results scattered back to the cloud's order.
+            let sorted: Vec<f64> = (0..grid.len() as u32)
+                .into_par_iter()
+                .with_min_len(256)
+                .map_init(Scratch::default, |sc, s| {
+                    grid.knn_of(s, k.get(), f32::INFINITY, sc);
+                    mean_of(&sc.found)
+                })
+                .collect();
+            let mut mean_dist = vec![0.0; sorted.len()];
+            for (s, m) in sorted.into_iter().enumerate() {
+                mean_dist[grid.id(s as u32) as usize] = m;
+            }
+            mean_dist
+        } else {
+            let tree = build_tree(&cloud.points)?;
+            let knn = Knn::new(&tree, &cloud.points, k);
+            cloud
+                .points
+                .par_iter()
+                .with_min_len(256)
+                .map_init(
+                    || Vec::with_capacity(k.get()),
+                    |nn, p| {
+                        knn.query_within_into(&[p.x, p.y, p.z], f32::INFINITY, k.get(), nn);
+                        mean_of(nn)
+                    },
+                )
+                .collect()
+        };
     let n = mean_dist.len() as f64;
     let mu = mean_dist.iter().sum::<f64>() / n;
     let var = if mean_dist.len() > 1 {

@@ -60,39 +60,26 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud, 
         ));
     }
     let lo64 = [f64::from(lo.x), f64::from(lo.y), f64::from(lo.z)];
+    // Per-axis largest cell index (exact in i64: at most 2⁴⁰).
+    let top = dims.map(|d| d as i64 - 1);
     let coord = |p: &Point3<f32>| -> [u64; 3] {
-        // `v ≥ l`, so truncation is the floor (and needs no libm call).
-        let c = |v: f32, l: f64, d: f64| (((f64::from(v) - l) * inv) as u64).min(d as u64 - 1);
+        // `v ≥ l`, so truncation is the floor (one conversion instruction
+        // to i64, no libm call).
+        let c = |v: f32, l: f64, t: i64| (((f64::from(v) - l) * inv) as i64).min(t) as u64;
         [
-            c(p.x, lo64[0], dims[0]),
-            c(p.y, lo64[1], dims[1]),
-            c(p.z, lo64[2], dims[2]),
+            c(p.x, lo64[0], top[0]),
+            c(p.y, lo64[1], top[1]),
+            c(p.z, lo64[2], top[2]),
         ]
     };
 
-    // slot_of[i] = output voxel of point i, assigned in first-occurrence
-    // order; the centroid sums are accumulated in the same pass.
+    // slot_of[i] = output voxel of point i, numbered in first-occurrence
+    // order.
     let n = cloud.len();
-    let mut slot_of = Vec::with_capacity(n);
-    let mut sum: Vec<[f64; 3]> = Vec::new();
-    let mut count: Vec<u32> = Vec::new();
-    let mut add = |p: &Point3<f32>, s: u32, slot_of: &mut Vec<u32>| {
-        let s_us = s as usize;
-        if s_us == sum.len() {
-            sum.push([0.0; 3]);
-            count.push(0);
-        }
-        if let (Some(a), Some(c)) = (sum.get_mut(s_us), count.get_mut(s_us)) {
-            a[0] += f64::from(p.x);
-            a[1] += f64::from(p.y);
-            a[2] += f64::from(p.z);
-            *c += 1;
-        }
-        slot_of.push(s);
-    };
+    let mut slot_of: Vec<u32> = Vec::with_capacity(n);
     let total = dims[0] * dims[1] * dims[2];
     let (dx, dy) = (dims[0] as u64, dims[1] as u64);
-    if total <= (2 * n) as f64 + 4096.0 {
+    let m = if total <= (2 * n) as f64 + 4096.0 {
         // Dense: one u32 per cell of the grid (at most ~8 bytes per point).
         let mut grid = vec![u32::MAX; total as usize];
         let mut next = 0u32;
@@ -105,26 +92,37 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud, 
                 *cell = next;
                 next += 1;
             }
-            add(p, *cell, &mut slot_of);
+            slot_of.push(*cell);
         }
+        next as usize
     } else if total < 1.8e19 {
         // Sparse: the packed cell index `(z·dy + y)·dx + x` (fits u64) in an
         // open-addressing table, linear probing, load ≤ 1/2.
         let mut table = KeyTable::with_capacity(n);
         for p in &cloud.points {
             let [x, y, z] = coord(p);
-            let s = table.slot((z * dy + y) * dx + x);
-            add(p, s, &mut slot_of);
+            slot_of.push(table.slot((z * dy + y) * dx + x));
         }
+        table.len as usize
     } else {
         let mut map: HashMap<[u64; 3], u32> = HashMap::with_capacity(n / 4 + 1);
         for p in &cloud.points {
             let next = map.len() as u32;
-            let s = *map.entry(coord(p)).or_insert(next);
-            add(p, s, &mut slot_of);
+            slot_of.push(*map.entry(coord(p)).or_insert(next));
+        }
+        map.len()
+    };
+    // Centroid sums, one pass in point order.
+    let mut sum: Vec<[f64; 3]> = vec![[0.0; 3]; m];
+    let mut count: Vec<u32> = vec![0; m];
+    for (p, &s) in cloud.points.iter().zip(&slot_of) {
+        if let (Some(a), Some(c)) = (sum.get_mut(s as usize), count.get_mut(s as usize)) {
+            a[0] += f64::from(p.x);
+            a[1] += f64::from(p.y);
+            a[2] += f64::from(p.z);
+            *c += 1;
         }
     }
-    let m = sum.len();
     let points: Vec<Point3<f32>> = sum
         .iter()
         .zip(&count)
@@ -188,15 +186,17 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud, 
     })
 }
 
-/// Axis-aligned bounds of finite points, by plain per-axis min/max (the
-/// generic `Point3::inf`/`sup` fold is several times slower).
+/// Axis-aligned bounds of finite points, by plain per-axis compares (the
+/// NaN-aware `f32::min`/`max` and the generic `Point3::inf`/`sup` fold are
+/// several times slower; the points are known finite).
 pub(crate) fn bounds(points: &[Point3<f32>]) -> Option<(Point3<f32>, Point3<f32>)> {
     let first = points.first()?;
     let (mut lo, mut hi) = ([first.x, first.y, first.z], [first.x, first.y, first.z]);
     for p in points {
         for i in 0..3 {
-            lo[i] = lo[i].min(p[i]);
-            hi[i] = hi[i].max(p[i]);
+            let v = p[i];
+            lo[i] = if v < lo[i] { v } else { lo[i] };
+            hi[i] = if v > hi[i] { v } else { hi[i] };
         }
     }
     Some((Point3::from(lo), Point3::from(hi)))
