@@ -12,8 +12,11 @@
 //!    cuboid test. Anything it touches is a [`ArmFailure::Collision`] named
 //!    `table`, `shelf`, `wall` or the object's name (fixtures are reported
 //!    before objects, other objects before the target).
-//! 3. **Closing**: each finger pad is sampled with a 5 × 7 grid of rays cast
-//!    along the closing axis toward the other finger, up to the full opening.
+//! 3. **Closing**: each finger pad is sampled with a grid of rays cast
+//!    along the closing axis toward the other finger, up to the full opening:
+//!    5 across the pad's width and one every [`PAD_ROW_SPACING_M`] along its
+//!    length (a coarser grid misses the 2 mm edge of a knife blade lying
+//!    between two rows, which a real pad touches).
 //!    No hit: [`ArmFailure::MissedTarget`] (closing on air). The first
 //!    surfaces met by the two pads (the hits within 2 mm of each pad's
 //!    nearest) are the contacts; they must lie on one item with the target's
@@ -40,6 +43,9 @@ use serde::{Deserialize, Serialize};
 
 /// How far back along `−approach` the approach starts, metres.
 pub const APPROACH_DISTANCE_M: f32 = 0.10;
+/// Greatest spacing of the closing rays along a finger pad's length, metres:
+/// less than the thinnest part of the catalogue (a 2 mm knife blade).
+pub const PAD_ROW_SPACING_M: f32 = 0.0015;
 /// Default friction coefficient between pads and items.
 pub const DEFAULT_MU: f32 = 0.5;
 /// Default gripping force of a judged grasp, newtons (core's `Motion::default`).
@@ -265,7 +271,9 @@ pub(crate) fn judge(
 
     // 3. closing
     let x = grasp.closing_axis();
-    let (ny, nz) = (5usize, 7usize);
+    let ny = 5usize;
+    let nz =
+        ((0.94 * gripper.finger_length_m / PAD_ROW_SPACING_M).ceil() as usize + 1).clamp(7, 200);
     let fw = gripper.finger_width_m * 0.5;
     let z0 = grasp.depth_m - gripper.finger_length_m;
     let mut left = Vec::new();
