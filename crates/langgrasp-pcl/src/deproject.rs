@@ -14,7 +14,9 @@
 //! is given, its colour.
 
 use crate::error::PclError;
-use crate::morph::{RunMask, for_each_bit_run, for_each_run, in_range_bits_u16};
+use crate::morph::{
+    RunMask, chunk_bits, for_each_bit_run, for_each_run, for_each_run_in, in_range_bits_u16,
+};
 use langgrasp_core::{CameraIntrinsics, DepthImage, Mask, PointCloud, RgbImage};
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -644,9 +646,14 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
         stretches.clear();
         for s in spans {
             let (a, b) = (row + s[0] as usize, row + s[1] as usize);
-            let mut chunks = data[a..b].chunks(64);
-            let bits = |_| chunks.next().map_or(0, |c| valid_bits(c, lim));
-            for_each_bit_run(b - a, bits, |s0, s1| stretches.push([a + s0, a + s1]));
+            let n = b - a;
+            let bits = |ci: usize| {
+                let c0 = a + 64 * ci;
+                chunk_bits(data, c0, (n - 64 * ci).min(64), |c| {
+                    in_range_bits_u16(c, lim.dmin, lim.span)
+                })
+            };
+            for_each_bit_run(n, bits, |s0, s1| stretches.push([a + s0, a + s1]));
         }
         let col0 = row + rays.c0;
         let mut o = n;
@@ -665,7 +672,7 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
         if TARGET && let Some(t) = target.as_mut() {
             mruns.clear();
             let (lo, hi) = (row + first[0] as usize, row + last[1] as usize);
-            for_each_run(&tmask[lo..hi], |a, b| mruns.push([lo + a, lo + b]));
+            for_each_run_in(tmask, lo, hi, |a, b| mruns.push([lo + a, lo + b]));
             // Merge the target runs with the stretches: each overlap is a
             // range of point indices.
             let (mut mi, mut o) = (0usize, n0 + n);
@@ -831,12 +838,6 @@ unsafe fn points_sse2(
             o = o.add(3 * BLOCK);
         }
     }
-}
-
-/// Bit `i` set iff raw unit `d[i]` (`i < 64`) is accepted.
-#[inline(always)]
-fn valid_bits(d: &[u16], lim: Limits) -> u64 {
-    in_range_bits_u16(d, lim.dmin, lim.span)
 }
 
 #[cfg(test)]

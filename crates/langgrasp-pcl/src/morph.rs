@@ -400,7 +400,7 @@ impl Dist for u8 {
     }
     #[inline(always)]
     fn le_bits(x: &[Self], lim: Self) -> u64 {
-        le_bits_u8(x, lim)
+        chunk_bits(x, 0, x.len(), |c| le_bits_u8(c, lim))
     }
 }
 
@@ -420,7 +420,7 @@ impl Dist for u16 {
     }
     #[inline(always)]
     fn le_bits(x: &[Self], lim: Self) -> u64 {
-        in_range_bits_u16(x, 0, lim)
+        chunk_bits(x, 0, x.len(), |c| in_range_bits_u16(c, 0, lim))
     }
 }
 
@@ -532,12 +532,45 @@ fn push_span(spans: &mut Vec<[u32; 2]>, row_begin: usize, mut s: [u32; 2]) {
 }
 
 /// Calls `f(start, end)` for each maximal run of non-zero bytes of `row`:
-/// 64 bytes at a time turned into a bit mask ([`nonzero_bits`]), runs read
+/// 64 bytes at a time turned into a bit mask (SIMD compares), runs read
 /// off it with `trailing_zeros` ([`for_each_bit_run`]).
 #[inline]
 pub(crate) fn for_each_run(row: &[u8], f: impl FnMut(usize, usize)) {
-    let mut chunks = row.chunks(64);
-    for_each_bit_run(row.len(), |_| chunks.next().map_or(0, nonzero_bits), f);
+    for_each_run_in(row, 0, row.len(), f);
+}
+
+/// [`for_each_run`] over `data[lo..hi]` (offsets relative to `lo`), reading
+/// whole 64-byte chunks of `data` past `hi` where `data` extends (no
+/// padding copy for the last, partial chunk but at the very end).
+#[inline]
+pub(crate) fn for_each_run_in(data: &[u8], lo: usize, hi: usize, f: impl FnMut(usize, usize)) {
+    let n = hi - lo;
+    let chunk = |ci: usize| {
+        let start = lo + 64 * ci;
+        chunk_bits(data, start, (n - 64 * ci).min(64), |c| !le_bits_u8(c, 0))
+    };
+    for_each_bit_run(n, chunk, f);
+}
+
+/// `full(data[start .. start + 64])` masked to its first `len ≤ 64` bits,
+/// or, where `data` ends before `start + 64`, of a zero-padded copy of
+/// `data[start .. start + len]`.
+#[inline(always)]
+pub(crate) fn chunk_bits<T: Copy + Default>(
+    data: &[T],
+    start: usize,
+    len: usize,
+    full: impl Fn(&[T; 64]) -> u64,
+) -> u64 {
+    let bits = match data.get(start..).and_then(|s| s.first_chunk::<64>()) {
+        Some(c) => full(c),
+        None => {
+            let mut pad = [T::default(); 64];
+            pad[..len].copy_from_slice(&data[start..start + len]);
+            full(&pad)
+        }
+    };
+    bits & low_bits(len)
 }
 
 /// Calls `f(start, end)` for each maximal run of set bits of an `n`-bit
@@ -603,46 +636,30 @@ pub(crate) fn bits_where<T: Copy>(x: &[T], flag: impl Fn(T) -> bool) -> u64 {
     bits
 }
 
-/// Bit `i` set iff `b[i] != 0` (`b` at most 64 long).
-#[inline(always)]
-pub(crate) fn nonzero_bits(b: &[u8]) -> u64 {
-    !le_bits_u8(b, 0) & low_bits(b.len())
-}
-
 /// `u64` with bits `0..n` set (`n ≤ 64`).
 #[inline(always)]
 fn low_bits(n: usize) -> u64 {
     u64::MAX.checked_shr(64 - n as u32).unwrap_or(0)
 }
 
-/// Bit `i` set iff `x[i] ≤ lim` (`x` at most 64 long, later bits clear).
+/// Bit `i` set iff `x[i] ≤ lim`.
 #[inline(always)]
-pub(crate) fn le_bits_u8(x: &[u8], lim: u8) -> u64 {
+pub(crate) fn le_bits_u8(x: &[u8; 64], lim: u8) -> u64 {
     #[cfg(target_arch = "x86_64")]
     {
-        if let Some(full) = x.first_chunk::<64>() {
-            return simd::le_bits_u8(full, lim);
-        }
-        let mut pad = [0u8; 64];
-        pad[..x.len()].copy_from_slice(x);
-        simd::le_bits_u8(&pad, lim) & low_bits(x.len())
+        simd::le_bits_u8(x, lim)
     }
     #[cfg(not(target_arch = "x86_64"))]
     bits_where(x, |v| v <= lim)
 }
 
 /// Bit `i` set iff `x[i] − off ≤ lim` in wrapping `u16` arithmetic, i.e.
-/// `x[i] ∈ [off, off + lim]` (`x` at most 64 long, later bits clear).
+/// `x[i] ∈ [off, off + lim]`.
 #[inline(always)]
-pub(crate) fn in_range_bits_u16(x: &[u16], off: u16, lim: u16) -> u64 {
+pub(crate) fn in_range_bits_u16(x: &[u16; 64], off: u16, lim: u16) -> u64 {
     #[cfg(target_arch = "x86_64")]
     {
-        if let Some(full) = x.first_chunk::<64>() {
-            return simd::in_range_bits_u16(full, off, lim);
-        }
-        let mut pad = [0u16; 64];
-        pad[..x.len()].copy_from_slice(x);
-        simd::in_range_bits_u16(&pad, off, lim) & low_bits(x.len())
+        simd::in_range_bits_u16(x, off, lim)
     }
     #[cfg(not(target_arch = "x86_64"))]
     bits_where(x, |v| v.wrapping_sub(off) <= lim)
@@ -831,14 +848,32 @@ mod tests {
         };
         for len in 0..=64usize {
             for _ in 0..20 {
-                let b: Vec<u8> = (0..len).map(|_| (next() % 6) as u8).collect();
+                // `len` values followed by 70 more: the kernels read whole
+                // chunks past `len` where the data goes on (`big`) and pad
+                // where it ends (`exact`); both must ignore what follows.
+                let big: Vec<u8> = (0..len + 70).map(|_| (next() % 6) as u8).collect();
+                let exact = &big[..len];
                 let lim = (next() % 5) as u8;
                 let want = |f: &dyn Fn(usize) -> bool| {
                     (0..len).fold(0u64, |m, i| m | (u64::from(f(i)) << i))
                 };
-                assert_eq!(le_bits_u8(&b, lim), want(&|i| b[i] <= lim));
-                assert_eq!(nonzero_bits(&b), want(&|i| b[i] != 0));
-                let w: Vec<u16> = (0..len)
+                let le = want(&|i| big[i] <= lim);
+                assert_eq!(chunk_bits(&big, 0, len, |c| le_bits_u8(c, lim)), le);
+                assert_eq!(chunk_bits(exact, 0, len, |c| le_bits_u8(c, lim)), le);
+                let runs_of = |d: &[u8], lo: usize, hi: usize| {
+                    let mut runs = 0u64;
+                    for_each_run_in(d, lo, hi, |s, e| runs |= low_bits(e - s) << s);
+                    runs
+                };
+                let nz = want(&|i| big[i] != 0);
+                assert_eq!(runs_of(&big, 0, len), nz);
+                assert_eq!(runs_of(exact, 0, len), nz);
+                if len > 3 {
+                    let nz3 = want(&|i| i + 3 < len && big[i + 3] != 0);
+                    assert_eq!(runs_of(&big, 3, len), nz3);
+                    assert_eq!(runs_of(exact, 3, len), nz3);
+                }
+                let w: Vec<u16> = (0..len + 70)
                     .map(|_| match next() % 4 {
                         0 => 0,
                         1 => u16::MAX,
@@ -846,9 +881,14 @@ mod tests {
                     })
                     .collect();
                 let (off, span) = ((next() % 1000) as u16, (next() % 1500) as u16);
+                let inr = want(&|i| w[i].wrapping_sub(off) <= span);
                 assert_eq!(
-                    in_range_bits_u16(&w, off, span),
-                    want(&|i| w[i].wrapping_sub(off) <= span)
+                    chunk_bits(&w, 0, len, |c| in_range_bits_u16(c, off, span)),
+                    inr
+                );
+                assert_eq!(
+                    chunk_bits(&w[..len], 0, len, |c| in_range_bits_u16(c, off, span)),
+                    inr
                 );
             }
         }
