@@ -11,17 +11,24 @@
 //!    the region brings its own. The obstacle cloud is the downsampled
 //!    region plus the downsampled context, in a kiddo kd-tree. With
 //!    `support_plane`, the support under the target (table top, shelf
-//!    board) is fitted with RANSAC on the non-target points; its points
-//!    (height below a noise band) are dropped and the plane is an exact
-//!    obstacle instead: every gripper box stays `support_clearance_m`
+//!    board) is fitted with RANSAC on the up-facing non-target points (and
+//!    the context); its points (height below a noise band, in a
+//!    neighbourhood whose median height is below half the band, so a thin
+//!    part lying on it stays an obstacle) are dropped and the plane is an
+//!    exact obstacle instead: every gripper box stays `support_clearance_m`
 //!    above it, so a top-down hand on a low item stops with its
 //!    fingertips just above the table (the math is in the `support`
-//!    module's docs).
+//!    module's docs). The raw region and context also fill a depth buffer
+//!    of what the camera saw (the `freespace` module).
 //! 2. **Sample.** `samples` target points are drawn with a ChaCha8 generator
-//!    seeded by `seed` (deterministic). At a sample `p` with normal `n` the
-//!    local frame is `n` and the principal axis `a` of the target points
-//!    within half the opening whose normals agree with `n` within 30° (the
-//!    face's long direction; the handle's axis on an elongated part).
+//!    seeded by `seed` (deterministic). At a sample `p` the normal is
+//!    averaged over its face (neighbours within `smooth_radius_m` agreeing
+//!    within 30°) and snapped to `up` within `snap_up_deg` of it, levelled
+//!    within `snap_up_deg` of the horizontal (top faces are approached
+//!    straight down, side faces closed on level); the local frame is that
+//!    `n` and the principal axis `a` of the target points within half the
+//!    opening whose normals agree with `n` within 30° (the face's long
+//!    direction; the handle's axis on an elongated part).
 //! 3. **Orientations.** Closing axes `x` in the tangent plane at `rolls`
 //!    angles starting from `n × a` (perpendicular to the axis, which closes
 //!    a cylinder through its axis); approach `z = −n` tilted about `x` by
@@ -49,30 +56,48 @@
 //!    for `z·n < 0`,
 //!    `b ≤ (h(p) + min((c ∓ (w/2 + t))·x·n) − (h_f/2)|y·n| − clearance)/(−z·n) − L`;
 //!    a grasp so capped needs only `min_support_depth_m` of depth.
-//! 5. **Filter.** At least `min_points` content points, fingertips at least
+//! 5. **Contacts**, the way the judge of a real trial closes the pads: at
+//!    each jaw the content inside the pad's footprint (`|y| ≤ h/2`) within
+//!    `contact_band_m` of its extreme `x` is the contact patch. Its
+//!    side-facing points (`|n·z| < 0.85`, not facing the palm) give the
+//!    contact point (their centroid) and normal (their mean, with the lean
+//!    along `z` taken out: the camera sees the side of a round item up to
+//!    its silhouette, whose normals lean toward the palm, while the pad
+//!    meets the extreme, level with `x`; not when the extreme is at the
+//!    fingertips, where the pad's edge meets a still-widening item). A jaw
+//!    is *seen* when some side-facing normal is within 45° of its outward
+//!    direction. A round item goes on past what was seen by `r·(1 − cos θ)`
+//!    (`θ` the smallest angle between a contact normal and the jaw's
+//!    outward direction, `r` half the seen extent; nothing when all
+//!    normals are turned by more than 70°, a box's edge): the hand is
+//!    opened and re-centred for that, and must still be free there.
+//! 6. **Filter.** At least `min_points` content points, fingertips at least
 //!    `min_depth_m` past the first contact, no jaw whose contact normals all
 //!    face the other jaw (`max_inner_cos`: that finger would be inside the
 //!    object, behind the visible surface), a share of at least
-//!    `min_target_fraction` of the content on the target, the target
-//!    reaching within `contact_band_m / 2` of both outermost contacts (mask
-//!    edges are where segmentation and dilation mislabel points), approach not from below (`max_approach_up_deg`) nor from
+//!    `min_target_fraction` of the content and of each contact patch on
+//!    the target (mask edges are where segmentation and dilation mislabel
+//!    points), approach not from below (`max_approach_up_deg`) nor from
 //!    the far side of the camera (`max_camera_angle_deg`), an antipodal
-//!    term (step 6) of at least `min_antipodal`.
-//! 6. **Score** (each term in `[0, 1]`, weighted by [`ScoreWeights`]):
-//!    - antipodal: at each jaw, the content points within `contact_band_m`
-//!      of the outermost contact whose normals face sideways
-//!      (`|n·z| < 0.85`, not toward the palm); each normal's angle `θ` to
-//!      the jaw's outward direction `∓x` gives `q = 1` for `θ ≤ atan μ`
-//!      (inside the friction cone), falling linearly to 0 at 60°; a jaw
-//!      scores the mean `q` of its contacts, the term is the mean of both
-//!      jaws (an unseen side contributes 0, so grasps whose two contacts
-//!      are both observed and antipodal win, and smeared normals at edges
-//!      and corners count little);
+//!    term (step 7) of at least `min_antipodal`.
+//! 7. **Score** (each term in `[0, 1]`, weighted by [`ScoreWeights`]):
+//!    - antipodal: the contact line `ℓ` joins the two contact points (a
+//!      jaw not seen is put level with the other); a seen jaw's normal at
+//!      angle `θ` to `∓ℓ` scores `q = 1` up to `atan μ − friction_margin_deg`,
+//!      falling linearly to 0 at `atan μ + friction_falloff_deg`, times two
+//!      factors for contacts that are no faces: the patch's normals agree
+//!      (mean resultant length 0.75 → 0, 0.93 → 1: not across an edge) and
+//!      it spans the pad (0.25 → 0, 0.55 → 1 of the pad's width: not a
+//!      corner met by a pad turned across it). The term is the mean over
+//!      the jaws; an unseen jaw gets `unseen_credit` times the seen one's;
 //!    - centring: `1 − |x̄ − c| / (w/2)` for the content's mean `x̄`;
 //!    - support: `½ min(1, n / 3·min_points) + ½ min(1, depth / (L − m))`;
 //!    - approach: `g·(1 − z·up)/2 + (1 − g)·(1 + z·r̂)/2` with `r̂` the ray
 //!      from the camera to `p` and `g = gravity_share`: from above, and
-//!      from the camera's side.
+//!      from the camera's side;
+//!    - visibility: the share of the swept gripper (sample points on every
+//!      box) not behind a surface the camera saw: a finger in the shadow of
+//!      the item may be inside it, or in whatever the item hides.
 //! 7. **Select** ([`crate::select`]): the intent re-ranks the good grasps;
 //!    then in rank order each candidate is checked against the whole swept
 //!    gripper model ([`crate::collision`], the part of the approach path
@@ -82,6 +107,7 @@
 
 use crate::collision::{CollisionChecker, Tree, build_tree};
 use crate::error::GraspError;
+use crate::freespace::{FreeSpace, estimate_pitch, occluded_share};
 use crate::post::{Finish, finish};
 use crate::select::TaskConfig;
 use crate::support::Support;
@@ -105,6 +131,8 @@ pub struct ScoreWeights {
     pub support: f32,
     /// Approach direction (against gravity, from the camera's side).
     pub approach: f32,
+    /// Share of the swept gripper in space the camera saw to be free.
+    pub visibility: f32,
 }
 
 impl Default for ScoreWeights {
@@ -114,6 +142,7 @@ impl Default for ScoreWeights {
             centring: 0.1,
             support: 0.1,
             approach: 0.2,
+            visibility: 0.3,
         }
     }
 }
@@ -130,6 +159,14 @@ pub struct AntipodalConfig {
     pub normal_neighbours: usize,
     /// Sampled target points.
     pub samples: usize,
+    /// Radius over which a sample's normal is averaged (same-face
+    /// neighbours only) before the hand frame is built, metres.
+    pub smooth_radius_m: f32,
+    /// A smoothed normal within this angle of `up` is taken as `up` (top
+    /// faces are approached straight down), one within this angle of the
+    /// horizontal is levelled (side faces are closed on level), degrees;
+    /// 0 disables.
+    pub snap_up_deg: f32,
     /// Closing-axis angles per sample, spread over 180°.
     pub rolls: usize,
     /// Approach tilts about the closing axis, degrees from `−n`.
@@ -166,6 +203,15 @@ pub struct AntipodalConfig {
     pub min_target_fraction: f32,
     /// Width of the contact band at each jaw for the antipodal test, metres.
     pub contact_band_m: f32,
+    /// Margin inside the friction cone: a contact normal within
+    /// `atan μ − margin` of the contact line scores 1, degrees.
+    pub friction_margin_deg: f32,
+    /// Beyond the friction cone the contact's score falls to 0 over this
+    /// many degrees.
+    pub friction_falloff_deg: f32,
+    /// Share of the seen jaw's contact quality credited to a jaw whose
+    /// contact the camera does not see (in `[0, 1]`).
+    pub unseen_credit: f32,
     /// Least antipodal term (score step 6) of a kept candidate: below it
     /// the contact normals are mostly outside the friction cone and the
     /// item would slip.
@@ -201,6 +247,8 @@ impl Default for AntipodalConfig {
             voxel_m: 0.003,
             normal_neighbours: 12,
             samples: 160,
+            smooth_radius_m: 0.008,
+            snap_up_deg: 10.0,
             rolls: 4,
             tilts_deg: vec![0.0, 30.0, -30.0],
             antipodal_pairs: true,
@@ -216,6 +264,9 @@ impl Default for AntipodalConfig {
             min_depth_m: 0.01,
             min_target_fraction: 0.5,
             contact_band_m: 0.006,
+            friction_margin_deg: 5.0,
+            friction_falloff_deg: 15.0,
+            unseen_credit: 0.5,
             min_antipodal: 0.0,
             max_inner_cos: 0.3,
             max_approach_up_deg: 20.0,
@@ -265,6 +316,10 @@ impl AntipodalConfig {
         pos("contact_band_m", self.contact_band_m)?;
         pos("nms_angle_deg", self.nms_angle_deg)?;
         nonneg("clearance_m", self.clearance_m)?;
+        nonneg("friction_margin_deg", self.friction_margin_deg)?;
+        nonneg("smooth_radius_m", self.smooth_radius_m)?;
+        nonneg("snap_up_deg", self.snap_up_deg)?;
+        pos("friction_falloff_deg", self.friction_falloff_deg)?;
         nonneg("width_margin_m", self.width_margin_m)?;
         nonneg("approach_sweep_m", self.approach_sweep_m)?;
         nonneg("min_depth_m", self.min_depth_m)?;
@@ -308,6 +363,7 @@ impl AntipodalConfig {
             ("max_inner_cos", self.max_inner_cos),
             ("min_target_fraction", self.min_target_fraction),
             ("min_antipodal", self.min_antipodal),
+            ("unseen_credit", self.unseen_credit),
             ("gravity_share", self.gravity_share),
         ] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -315,7 +371,7 @@ impl AntipodalConfig {
             }
         }
         let w = self.weights;
-        let ws = [w.antipodal, w.centring, w.support, w.approach];
+        let ws = [w.antipodal, w.centring, w.support, w.approach, w.visibility];
         if ws.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || ws.iter().sum::<f32>() <= 0.0 {
             return Err(GraspError::config(
                 "weights",
@@ -460,12 +516,15 @@ struct Prepared {
     support: Option<Support>,
     tree: Tree,
     target_tree: Tree,
+    /// What the camera saw to be free.
+    free: Option<FreeSpace>,
 }
 
 /// A point of the hand slab: position in the hand frame and its index.
 #[derive(Clone, Copy)]
 struct SlabPoint {
     x: f32,
+    y: f32,
     z: f32,
     idx: u32,
 }
@@ -529,8 +588,21 @@ impl Prepared {
             return Err(GraspError::input("context", "more than u32::MAX points"));
         }
         let support = if cfg.support_plane {
+            // candidates: region points facing up (walls and the sides of
+            // neighbours would win RANSAC in a narrow ring) and the context
+            let cos_face = 30f32.to_radians().cos();
+            let up_facing: Vec<Point3<f32>> = obstacles[n_target..]
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| {
+                    normals
+                        .get(n_target + k)
+                        .is_none_or(|n| n.dot(&intent.up) >= cos_face)
+                })
+                .map(|(_, p)| *p)
+                .collect();
             Support::fit(
-                &obstacles[n_target..],
+                &up_facing,
                 &obstacles[..n_target],
                 &intent.up,
                 cfg.support_band_m.0,
@@ -540,12 +612,37 @@ impl Prepared {
         } else {
             None
         };
+        let tree = build_tree(&obstacles);
         let on_support: Vec<bool> = match &support {
-            Some(s) => obstacles.iter().map(|p| s.is_support(p)).collect(),
+            Some(s) => support_points(s, &obstacles, &tree, cfg.voxel_m),
             None => vec![false; obstacles.len()],
         };
-        let tree = build_tree(&obstacles);
         let target_tree = build_tree(&work.points[..n_target]);
+        let free = {
+            let t = &work.points[..n_target];
+            let mut ranges: Vec<f32> = t
+                .iter()
+                .map(|p| (p - intent.camera_position).norm())
+                .collect();
+            let mid = ranges.len() / 2;
+            let (_, med, _) = ranges.select_nth_unstable_by(mid, f32::total_cmp);
+            let pitch = estimate_pitch(ti.len(), n_target, cfg.voxel_m, *med);
+            let observed = region
+                .points
+                .iter()
+                .chain(loc.context.iter().flat_map(|c| c.points.iter()));
+            let g = &cfg.gripper;
+            let reach = g.max_opening_m + g.finger_length_m + g.palm_depth_m + cfg.approach_sweep_m;
+            FreeSpace::new(
+                intent.camera_position,
+                t,
+                observed,
+                pitch,
+                2.5,
+                reach,
+                cfg.voxel_m,
+            )
+        };
         Ok(Some(Prepared {
             work: work.points,
             normals,
@@ -555,6 +652,7 @@ impl Prepared {
             support,
             tree,
             target_tree,
+            free,
         }))
     }
 
@@ -610,8 +708,31 @@ impl Prepared {
         let local = self
             .target_tree
             .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], r_axis * r_axis);
-        // on the same face only: neighbours whose normals agree within 30°
+        // the normal smoothed over the face nearby (neighbours within
+        // `smooth_radius_m` whose normals agree within 30°), snapped to `up`
+        // when it is within `snap_up_deg` of it (levelled when within that
+        // of the horizontal)
         let cos30 = 30f32.to_radians().cos();
+        let r_s2 = cfg.smooth_radius_m * cfg.smooth_radius_m;
+        let mut n_sum = Vector3::zeros();
+        for q in &local {
+            let nq = self.normals[q.item as usize];
+            if q.distance <= r_s2 && nq.dot(&n) > cos30 {
+                n_sum += nq;
+            }
+        }
+        let mut n = n_sum.try_normalize(1e-6).unwrap_or(n);
+        let snap = cfg.snap_up_deg.to_radians();
+        let nu = n.dot(&s.intent.up);
+        if nu >= snap.cos() {
+            n = s.intent.up;
+        } else if nu.abs() <= snap.sin()
+            && let Some(h) = (n - s.intent.up * nu).try_normalize(1e-6)
+        {
+            // a side face: level, so the jaws closing along it stay level
+            n = h;
+        }
+        // on the same face only: neighbours whose normals agree within 30°
         let axis = principal_axis(
             local
                 .iter()
@@ -685,9 +806,11 @@ impl Prepared {
                 let y = z.cross(&x);
                 slab.clear();
                 for &(xx, d, idx) in &filtered {
-                    if d.dot(&y).abs() <= s.reach_y {
+                    let yy = d.dot(&y);
+                    if yy.abs() <= s.reach_y {
                         slab.push(SlabPoint {
                             x: xx,
+                            y: yy,
                             z: d.dot(&z),
                             idx,
                         });
@@ -759,12 +882,9 @@ impl Prepared {
                     }
                 }
             }
-            let need = if capped {
-                cfg.min_support_depth_m
-            } else {
-                cfg.min_depth_m
-            };
-            if b + l < need || !b.is_finite() {
+            // (the depth is checked once the hand has narrowed: a narrower
+            // hand reaches deeper next to a support)
+            if !b.is_finite() {
                 return None;
             }
             // content extent
@@ -794,35 +914,31 @@ impl Prepared {
         // final content at (c, w, b)
         let half = w * 0.5;
         let (mut cnt, mut tcnt) = (0usize, 0usize);
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        let (mut tlo, mut thi) = (f32::INFINITY, f32::NEG_INFINITY);
         let (mut zmin, mut xsum) = (f32::INFINITY, 0.0f32);
-        // the jaws must meet the target: the outermost content on each side
-        // is on the target or within half a contact band of it (mask edges are
-        // where segmentation and dilation mislabel points)
-        for q in slab {
-            if q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l {
-                cnt += 1;
-                let tgt = (q.idx as usize) < self.n_target;
-                tcnt += usize::from(tgt);
-                if q.x < lo {
-                    lo = q.x;
+        // the pads' first touch: the content's extremes within the pad footprint
+        let (mut plo, mut phi) = (f32::INFINITY, f32::NEG_INFINITY);
+        let (mut plo_z, mut phi_z) = (0.0f32, 0.0f32);
+        let in_content = |q: &SlabPoint| {
+            q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l
+        };
+        for q in slab.iter().filter(|q| in_content(q)) {
+            cnt += 1;
+            tcnt += usize::from((q.idx as usize) < self.n_target);
+            zmin = zmin.min(q.z);
+            xsum += q.x;
+            if q.y.abs() <= fw {
+                if q.x < plo {
+                    plo = q.x;
+                    plo_z = q.z;
                 }
-                if q.x > hi {
-                    hi = q.x;
+                if q.x > phi {
+                    phi = q.x;
+                    phi_z = q.z;
                 }
-                if tgt {
-                    tlo = tlo.min(q.x);
-                    thi = thi.max(q.x);
-                }
-                zmin = zmin.min(q.z);
-                xsum += q.x;
             }
         }
-        let lo_t = tlo - lo <= 0.5 * cfg.contact_band_m;
-        let hi_t = hi - thi <= 0.5 * cfg.contact_band_m;
         if cnt < cfg.min_points
-            || !(lo_t && hi_t)
+            || !plo.is_finite()
             || (tcnt as f32) < cfg.min_target_fraction * cnt as f32
         {
             return None;
@@ -849,46 +965,132 @@ impl Prepared {
                 return None;
             }
         }
-        // antipodal quality at both jaws
-        let fric = cfg.friction_coef.atan();
-        let zero_at = 60f32.to_radians().max(fric + 1e-3);
-        let q_of = |cos: f32| {
-            let ang = cos.clamp(-1.0, 1.0).acos();
-            (1.0 - (ang - fric) / (zero_at - fric)).clamp(0.0, 1.0)
-        };
-        // per jaw: the best normal (for the inside test) and the mean cone
-        // quality of the side-facing contacts (normals not facing the palm)
-        let (mut cl, mut cr) = (-1.0f32, -1.0f32);
-        let (mut ql, mut nl, mut qr, mut nr) = (0.0f32, 0usize, 0.0f32, 0usize);
-        for q in slab {
-            if q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l {
-                let nn = self.normals[q.idx as usize];
-                let side = nn.dot(&z).abs() < SIDE_COS;
-                if q.x <= lo + cfg.contact_band_m {
-                    let cs = -nn.dot(&x);
-                    cl = cl.max(cs);
-                    if side {
-                        ql += q_of(cs);
-                        nl += 1;
-                    }
-                }
-                if q.x >= hi - cfg.contact_band_m {
-                    let cs = nn.dot(&x);
-                    cr = cr.max(cs);
-                    if side {
-                        qr += q_of(cs);
-                        nr += 1;
-                    }
+        // contact patches, the way a closing pad meets the surface: at each
+        // jaw the footprint content within `contact_band_m` of its extreme
+        let band = cfg.contact_band_m;
+        let mut jaws = [JawPatch::default(), JawPatch::default()];
+        // the camera sees one side of the item: the normals next to a jaw's
+        // contact lean toward the palm while the contact itself (the extreme,
+        // often just past the silhouette) is level with the closing axis;
+        // that lean (along the approach) is left out of the contact normals,
+        // unless the extreme is at the fingertips (the item still widens
+        // there: the pad's edge meets it, at that lean)
+        let level = [
+            plo_z < tip - cfg.contact_band_m,
+            phi_z < tip - cfg.contact_band_m,
+        ];
+        for q in slab.iter().filter(|q| in_content(q) && q.y.abs() <= fw) {
+            let raw = self.normals[q.idx as usize];
+            let tgt = (q.idx as usize) < self.n_target;
+            for (k, jaw) in jaws.iter_mut().enumerate() {
+                let (reach, out) = if k == 0 {
+                    (q.x - plo, -raw.dot(&x))
+                } else {
+                    (phi - q.x, raw.dot(&x))
+                };
+                if reach <= band {
+                    let nn = if level[k] { raw - z * raw.dot(&z) } else { raw };
+                    jaw.add(q, &nn, out, tgt, raw.dot(&z).abs() < SIDE_COS);
                 }
             }
         }
-        // a jaw whose every contact normal faces the other jaw would sit
-        // behind the observed surface, inside the object: refuse it
-        if cl < -cfg.max_inner_cos || cr < -cfg.max_inner_cos {
+        // both jaws on the target part, neither behind the visible surface
+        // (every normal facing the other jaw: that finger would be inside)
+        if jaws.iter().any(|j| {
+            (j.target as f32) < cfg.min_target_fraction * j.n as f32
+                || j.best_out < -cfg.max_inner_cos
+        }) {
             return None;
         }
-        let mean = |s: f32, n: usize| if n == 0 { 0.0 } else { s / n as f32 };
-        let antipodal = 0.5 * (mean(ql, nl) + mean(qr, nr));
+        // a round item goes on past what the camera saw where a jaw's best
+        // normal is still turned away from the jaw by θ: on a section of
+        // radius r ≈ half the seen extent, by r·(1 − cos θ). (Normals all
+        // turned further than 70° are a box's edge: its hidden face drops
+        // straight down.) The hand is opened and re-centred for it, and the
+        // new finger columns must still be free.
+        let r_est = 0.5 * (phi - plo);
+        let hidden = |j: &JawPatch| {
+            if j.best_out > ROUND_COS {
+                r_est * (1.0 - j.best_out.min(1.0))
+            } else {
+                0.0
+            }
+        };
+        let (lo_h, hi_h) = (plo - hidden(&jaws[0]), phi + hidden(&jaws[1]));
+        if hi_h - lo_h + 2.0 * m > g.max_opening_m {
+            return None;
+        }
+        let w_h = (hi_h - lo_h + 2.0 * cfg.width_margin_m)
+            .min(g.max_opening_m)
+            .max(w);
+        let c_h = 0.5 * (lo_h + hi_h);
+        if (c_h - c).abs() > 1e-4 || w_h > w + 1e-4 {
+            let half_h = 0.5 * w_h;
+            let blocked = slab.iter().any(|q| {
+                let dx = (q.x - c_h).abs();
+                dx <= half_h + t + m && (q.z - m < b || (dx >= half_h - m && q.z - l - m < b))
+            });
+            if blocked {
+                return None;
+            }
+            if let Some(sp) = &self.support
+                && zn < -1e-3
+            {
+                let half_x = half_h + t;
+                let min_x = ((c_h - half_x) * xn).min((c_h + half_x) * xn);
+                let b_max = (hp + min_x - fw * yn.abs() - sp.clearance_m) / -zn - l;
+                if b_max < b {
+                    return None;
+                }
+            }
+            c = c_h;
+            w = w_h;
+        }
+        let half = w * 0.5;
+        // the contact line between the two patches (an unobserved jaw, all
+        // its contacts facing the palm, is put level with the other one)
+        let pl = jaws[0].point(plo);
+        let pr = jaws[1].point(phi);
+        let (pl, pr) = match (jaws[0].observed(), jaws[1].observed()) {
+            (true, false) => (pl, Vector3::new(pr.x, pl.y, pl.z)),
+            (false, true) => (Vector3::new(pl.x, pr.y, pr.z), pr),
+            _ => (pl, pr),
+        };
+        let d = pr - pl;
+        let line = (x * d.x + y * d.y + z * d.z)
+            .try_normalize(1e-6)
+            .unwrap_or(x);
+        let fric = cfg.friction_coef.atan();
+        let full = (fric - cfg.friction_margin_deg.to_radians()).max(0.0);
+        let zero_at = fric + cfg.friction_falloff_deg.to_radians();
+        let q_of = |cos: f32| {
+            let ang = cos.clamp(-1.0, 1.0).acos();
+            (1.0 - (ang - full) / (zero_at - full).max(1e-3)).clamp(0.0, 1.0)
+        };
+        // a patch across an edge or corner (normals of two faces) is no
+        // contact to rely on: the pad would sit on the edge
+        let (r0, r1) = CORNER_AGREEMENT;
+        // and so is one that covers a sliver of the pad (a corner met by a
+        // pad turned across it): a face or a rod across the pad fills it
+        let (s0, s1) = PAD_COVER;
+        let q_jaw = |j: &JawPatch, sign: f32| match j.normal() {
+            Some(nrm) => {
+                let cover = (j.y_hi - j.y_lo) / (2.0 * fw);
+                q_of(sign * nrm.dot(&line))
+                    * ((j.agreement() - r0) / (r1 - r0)).clamp(0.0, 1.0)
+                    * ((cover - s0) / (s1 - s0)).clamp(0.0, 1.0)
+            }
+            None => 0.0,
+        };
+        let (ql, qr) = (q_jaw(&jaws[0], -1.0), q_jaw(&jaws[1], 1.0));
+        // an unseen jaw (the far side) gets part of the seen one's quality:
+        // most items are symmetric about the closing plane, not all
+        let u = cfg.unseen_credit;
+        let antipodal = match (jaws[0].observed(), jaws[1].observed()) {
+            (true, false) => 0.5 * ql * (1.0 + u),
+            (false, true) => 0.5 * qr * (1.0 + u),
+            _ => 0.5 * (ql + qr),
+        };
         if antipodal < cfg.min_antipodal {
             return None;
         }
@@ -899,17 +1101,114 @@ impl Prepared {
         let approach =
             gs * (1.0 - z.dot(&s.intent.up)) * 0.5 + (1.0 - gs) * (1.0 + z.dot(&ray)) * 0.5;
         let wts = cfg.weights;
+        let center = p + x * c + z * zmin;
+        let mut grasp = Grasp::from_axes(center, z, x, w, depth, g.finger_width_m).ok()?;
+        let visibility = match &self.free {
+            Some(fs) => 1.0 - occluded_share(fs, &grasp, g, cfg.approach_sweep_m),
+            None => 1.0,
+        };
         let quality = (wts.antipodal * antipodal
             + wts.centring * centring
             + wts.support * support
-            + wts.approach * approach)
-            / (wts.antipodal + wts.centring + wts.support + wts.approach);
-        let center = p + x * c + z * zmin;
-        let mut grasp = Grasp::from_axes(center, z, x, w, depth, g.finger_width_m).ok()?;
+            + wts.approach * approach
+            + wts.visibility * visibility)
+            / (wts.antipodal + wts.centring + wts.support + wts.approach + wts.visibility);
         grasp.score = quality;
         Some(Candidate { grasp, quality })
     }
 }
+
+/// The content of one jaw's contact band.
+#[derive(Default)]
+struct JawPatch {
+    /// Points in the band, and those on the target.
+    n: usize,
+    target: usize,
+    /// Sum of their hand-frame positions.
+    sum: Vector3<f32>,
+    /// Side-facing points (normal not toward the palm): count, positions, normals.
+    n_side: usize,
+    sum_side: Vector3<f32>,
+    normal_side: Vector3<f32>,
+    /// Largest cosine between a normal and the jaw's outward direction,
+    /// over all points and over the side-facing ones.
+    best_out: f32,
+    best_side_out: f32,
+    /// Extent of the side-facing contacts across the pad (hand-frame `y`).
+    y_lo: f32,
+    y_hi: f32,
+}
+
+impl JawPatch {
+    fn add(&mut self, q: &SlabPoint, normal: &Vector3<f32>, out: f32, target: bool, side: bool) {
+        if self.n == 0 {
+            self.best_out = -1.0;
+            self.best_side_out = -1.0;
+        }
+        self.n += 1;
+        self.target += usize::from(target);
+        let v = Vector3::new(q.x, q.y, q.z);
+        self.sum += v;
+        self.best_out = self.best_out.max(out);
+        if side && let Some(u) = normal.try_normalize(1e-6) {
+            self.best_side_out = self.best_side_out.max(out);
+            if self.n_side == 0 {
+                self.y_lo = q.y;
+                self.y_hi = q.y;
+            }
+            self.y_lo = self.y_lo.min(q.y);
+            self.y_hi = self.y_hi.max(q.y);
+            self.n_side += 1;
+            self.sum_side += v;
+            self.normal_side += u;
+        }
+    }
+    /// Whether the jaw's contact is seen (side-facing normals in its band).
+    fn observed(&self) -> bool {
+        self.n_side >= 2 && self.best_side_out >= SEEN_COS
+    }
+    /// The contact point (hand frame): the side-facing points' centroid when
+    /// observed, else the band's centroid, at the extreme `x_ext`.
+    fn point(&self, x_ext: f32) -> Vector3<f32> {
+        let mut p = if self.observed() {
+            self.sum_side / self.n_side as f32
+        } else {
+            self.sum / self.n.max(1) as f32
+        };
+        p.x = 0.5 * (p.x + x_ext);
+        p
+    }
+    /// The mean outward normal of the side-facing contacts (world frame).
+    fn normal(&self) -> Option<Vector3<f32>> {
+        if self.observed() {
+            self.normal_side.try_normalize(1e-6)
+        } else {
+            None
+        }
+    }
+    /// How much the side-facing normals agree: the mean resultant length
+    /// (1 on a face, about 0.7 on a corner half on each face).
+    fn agreement(&self) -> f32 {
+        self.normal_side.norm() / self.n_side.max(1) as f32
+    }
+}
+
+/// A jaw's contact is seen when some side-facing normal in its band is
+/// within 45° of the jaw's outward direction (else only the surface's
+/// approach to a hidden extreme is seen).
+const SEEN_COS: f32 = std::f32::consts::FRAC_1_SQRT_2;
+
+/// Contact normals turned further than this (cosine) from a jaw are
+/// taken for the flank of an edge, not of a round surface (70°).
+const ROUND_COS: f32 = 0.34;
+
+/// Share of the pad's width a contact patch spans below which it is a
+/// corner (score 0), and above which a face or rod (score 1).
+const PAD_COVER: (f32, f32) = (0.25, 0.55);
+
+/// Mean resultant length of a contact patch's normals below which it is an
+/// edge (score 0), and above which a face (score 1).
+const CORNER_AGREEMENT: (f32, f32) = (0.75, 0.93);
 
 /// Contacts whose normal makes a cosine above this with the approach axis
 /// face the palm, not a jaw, and do not count for the antipodal term.
@@ -922,6 +1221,35 @@ struct SampleCtx<'a> {
     reach_x: f32,
     reach_y: f32,
     tilts: Vec<(f32, f32)>,
+}
+
+/// Which points are the support itself: low (below the band) and in a
+/// neighbourhood that is low too (median height within `2·voxel` under
+/// half the band), so a thin part lying on the support (a blade, a lid)
+/// stays an obstacle even where depth noise pushes single points down.
+fn support_points(s: &Support, points: &[Point3<f32>], tree: &Tree, voxel_m: f32) -> Vec<bool> {
+    let r = 2.0 * voxel_m;
+    let mut hs: Vec<f32> = Vec::new();
+    points
+        .iter()
+        .map(|p| {
+            if !s.is_support(p) {
+                return false;
+            }
+            hs.clear();
+            hs.extend(
+                tree.within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], r * r)
+                    .iter()
+                    .map(|q| s.height(&points[q.item as usize])),
+            );
+            if hs.len() < 3 {
+                return true;
+            }
+            let mid = hs.len() / 2;
+            let (_, med, _) = hs.select_nth_unstable_by(mid, f32::total_cmp);
+            *med < 0.5 * s.band_m
+        })
+        .collect()
 }
 
 fn centroid(points: &[Point3<f32>]) -> Point3<f32> {

@@ -17,6 +17,7 @@
 pub mod antipodal;
 pub mod collision;
 pub mod error;
+mod freespace;
 pub mod nms;
 pub mod npy;
 #[cfg(feature = "onnx")]

@@ -1,0 +1,256 @@
+//! What the camera saw of the space around the target: a depth buffer of
+//! the observed clouds, for telling space seen to be free from space the
+//! camera could not see (behind a surface, or outside the cloud it was
+//! given).
+//!
+//! Every observed point `o` lies on the ray from the camera `c`; the space
+//! on that ray in front of `o` was seen through, so it is free. The buffer
+//! is an angular grid (gnomonic projection on the plane facing the target,
+//! cells `cell_scale` pixel pitches wide) holding per cell the nearest
+//! observed range `ρ_min`. A point `q` at range `ρ` in a cell is
+//! - **free** when `ρ ≤ ρ_min + tol` (in front of, or at, the nearest
+//!   surface seen there),
+//! - **occluded** when it is behind that surface,
+//! - **no data** in a cell with no observation (outside the region the
+//!   localizer kept, or missing depth).
+//!
+//! The pixel pitch is not known to the detector; it is estimated from the
+//! cloud itself: `N` raw points on the target left `n` voxels of edge `v`,
+//! so the raw spacing on the surface is about `v·√(n/N)`, and its angle at
+//! the target's median range `ρ̄` is `v·√(n/N)/ρ̄` (an over-estimate at
+//! oblique incidence, which only makes the cells larger and the buffer
+//! denser).
+
+use crate::collision::collision_boxes;
+use langgrasp_core::{Grasp, Gripper};
+use nalgebra::{Point3, Vector3};
+
+/// Most cells along either side of the buffer.
+const MAX_SIDE: usize = 1024;
+
+/// What the camera saw at a point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Seen {
+    /// In front of (or at) the nearest surface seen on its ray.
+    Free,
+    /// Behind the nearest surface seen on its ray.
+    Occluded,
+    /// On a ray with no observation.
+    NoData,
+}
+
+/// The observed depth buffer.
+#[derive(Debug, Clone)]
+pub(crate) struct FreeSpace {
+    cam: Point3<f32>,
+    e1: Vector3<f32>,
+    e2: Vector3<f32>,
+    f: Vector3<f32>,
+    a0: f32,
+    b0: f32,
+    inv_cell: f32,
+    nx: usize,
+    ny: usize,
+    near: Vec<f32>,
+    tol: f32,
+}
+
+impl FreeSpace {
+    /// Builds the buffer from every observed cloud.
+    ///
+    /// `target` (non-empty) decides the view direction and the window: the
+    /// target's projection widened by `reach_m` at its nearest range.
+    /// `pitch_rad` is the angular spacing of the observations, `tol_m` the
+    /// depth tolerance. `None` when the geometry is degenerate (target at
+    /// the camera, or behind it).
+    pub(crate) fn new<'a>(
+        cam: Point3<f32>,
+        target: &[Point3<f32>],
+        observed: impl Iterator<Item = &'a Point3<f32>>,
+        pitch_rad: f32,
+        cell_scale: f32,
+        reach_m: f32,
+        tol_m: f32,
+    ) -> Option<FreeSpace> {
+        if target.is_empty() || !(pitch_rad.is_finite() && pitch_rad > 0.0) {
+            return None;
+        }
+        let sum = target
+            .iter()
+            .fold(Vector3::zeros(), |s, p| s + (p - cam).normalize());
+        let f = sum.try_normalize(1e-6)?;
+        let helper = if f.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let e1 = f.cross(&helper).normalize();
+        let e2 = f.cross(&e1);
+        let mut fs = FreeSpace {
+            cam,
+            e1,
+            e2,
+            f,
+            a0: 0.0,
+            b0: 0.0,
+            inv_cell: 1.0,
+            nx: 0,
+            ny: 0,
+            near: Vec::new(),
+            tol: tol_m,
+        };
+        let (mut alo, mut ahi, mut blo, mut bhi) = (
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        );
+        let mut rmin = f32::INFINITY;
+        for p in target {
+            let (a, b, r) = fs.project(p)?;
+            alo = alo.min(a);
+            ahi = ahi.max(a);
+            blo = blo.min(b);
+            bhi = bhi.max(b);
+            rmin = rmin.min(r);
+        }
+        let grow = (reach_m / rmin.max(1e-3)).min(2.0);
+        let (alo, ahi, blo, bhi) = (alo - grow, ahi + grow, blo - grow, bhi + grow);
+        let mut cell = pitch_rad * cell_scale;
+        let side = ((ahi - alo).max(bhi - blo) / cell).ceil();
+        if side > MAX_SIDE as f32 {
+            cell *= side / MAX_SIDE as f32;
+        }
+        fs.a0 = alo;
+        fs.b0 = blo;
+        fs.inv_cell = 1.0 / cell;
+        fs.nx = (((ahi - alo) / cell).ceil() as usize).clamp(1, MAX_SIDE);
+        fs.ny = (((bhi - blo) / cell).ceil() as usize).clamp(1, MAX_SIDE);
+        fs.near = vec![f32::INFINITY; fs.nx * fs.ny];
+        for p in observed {
+            if let Some((k, r)) = fs.cell_of(p) {
+                let slot = &mut fs.near[k];
+                if r < *slot {
+                    *slot = r;
+                }
+            }
+        }
+        Some(fs)
+    }
+
+    /// Tangent-plane coordinates and range of `p`; `None` behind the camera.
+    #[inline]
+    fn project(&self, p: &Point3<f32>) -> Option<(f32, f32, f32)> {
+        let d = p - self.cam;
+        let depth = d.dot(&self.f);
+        if depth <= 1e-3 {
+            return None;
+        }
+        Some((d.dot(&self.e1) / depth, d.dot(&self.e2) / depth, d.norm()))
+    }
+
+    #[inline]
+    fn cell_of(&self, p: &Point3<f32>) -> Option<(usize, f32)> {
+        let (a, b, r) = self.project(p)?;
+        let i = ((a - self.a0) * self.inv_cell).floor();
+        let j = ((b - self.b0) * self.inv_cell).floor();
+        if i < 0.0 || j < 0.0 || i >= self.nx as f32 || j >= self.ny as f32 {
+            return None;
+        }
+        Some((j as usize * self.nx + i as usize, r))
+    }
+
+    /// What the camera saw at `q` (see the module docs).
+    #[inline]
+    pub(crate) fn seen(&self, q: &Point3<f32>) -> Seen {
+        match self.cell_of(q) {
+            Some((k, r)) => {
+                let near = self.near[k];
+                if !near.is_finite() {
+                    Seen::NoData
+                } else if r <= near + self.tol {
+                    Seen::Free
+                } else {
+                    Seen::Occluded
+                }
+            }
+            None => Seen::NoData,
+        }
+    }
+}
+
+/// The share of the swept gripper of `grasp` (fingers and palm, each swept
+/// back `sweep_m` along the approach) that lies behind a surface the camera
+/// saw, on a grid of sample points per box. (Space with no observation at
+/// all is not counted: a localizer that keeps only the region around the
+/// target leaves most of the hand there, whatever the grasp.)
+pub(crate) fn occluded_share(
+    fs: &FreeSpace,
+    grasp: &Grasp,
+    gripper: &Gripper,
+    sweep_m: f32,
+) -> f32 {
+    let boxes = collision_boxes(gripper, grasp.width_m, grasp.depth_m, sweep_m, 0.0);
+    let (mut n, mut occluded) = (0usize, 0usize);
+    for (k, b) in boxes.iter().enumerate() {
+        let (sx, sy, sz) = if k < 2 { (2, 2, 8) } else { (4, 2, 6) };
+        for i in 0..sx {
+            for j in 0..sy {
+                for l in 0..sz {
+                    let t = |c: usize, s: usize| (c as f32 + 0.5) / s as f32 * 2.0 - 1.0;
+                    let local = b.center
+                        + Vector3::new(
+                            t(i, sx) * b.half_extents.x,
+                            t(j, sy) * b.half_extents.y,
+                            t(l, sz) * b.half_extents.z,
+                        );
+                    n += 1;
+                    occluded += usize::from(fs.seen(&(grasp.pose * local)) == Seen::Occluded);
+                }
+            }
+        }
+    }
+    occluded as f32 / n.max(1) as f32
+}
+
+/// The estimated angular pitch of the observations: `raw` points on the
+/// target left `voxels` voxels of edge `voxel_m` at median range `range_m`.
+pub(crate) fn estimate_pitch(raw: usize, voxels: usize, voxel_m: f32, range_m: f32) -> f32 {
+    let spacing = voxel_m * (voxels as f32 / raw.max(1) as f32).sqrt().min(1.0);
+    spacing / range_m.max(1e-3)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A wall 1 m away seen from the origin: space in front of it is free,
+    /// behind it and outside the wall is not.
+    #[test]
+    fn space_in_front_of_what_was_seen_is_free() {
+        let cam = Point3::origin();
+        let mut wall = Vec::new();
+        for i in -100..=100 {
+            for j in -100..=100 {
+                wall.push(Point3::new(i as f32 * 0.002, j as f32 * 0.002, 1.0));
+            }
+        }
+        let target: Vec<Point3<f32>> = wall
+            .iter()
+            .filter(|p| p.x.abs() < 0.05 && p.y.abs() < 0.05)
+            .copied()
+            .collect();
+        let fs = FreeSpace::new(cam, &target, wall.iter(), 0.002, 2.0, 0.2, 0.003).unwrap();
+        let at = |x: f32, y: f32, z: f32| fs.seen(&Point3::new(x, y, z));
+        assert_eq!(at(0.0, 0.0, 0.9), Seen::Free);
+        assert_eq!(at(0.1, -0.1, 0.5), Seen::Free);
+        assert_eq!(at(0.0, 0.0, 1.002), Seen::Free);
+        assert_eq!(at(0.0, 0.0, 1.05), Seen::Occluded);
+        // outside the observed wall (|x| > 0.2 at 1 m)
+        assert_eq!(at(0.3, 0.0, 0.95), Seen::NoData);
+        // behind the camera
+        assert_eq!(at(0.0, 0.0, -0.5), Seen::NoData);
+        let pitch = estimate_pitch(10_000, 1_111, 0.006, 1.0);
+        assert!((pitch - 0.002).abs() < 1e-4, "{pitch}");
+    }
+}
