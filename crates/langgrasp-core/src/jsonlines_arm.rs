@@ -1707,6 +1707,17 @@ mod tests {
             "{e}"
         );
         assert_eq!(lock(&sent).len(), 3, "nothing sent after the hang-up");
+        // Nor tried: a stop into the dead link used to be written anyway,
+        // then wait 20 ms after the failed write (or the stop timeout).
+        let t0 = Instant::now();
+        for _ in 0..50 {
+            assert!(arm.stop().is_err());
+        }
+        assert!(
+            t0.elapsed() < Duration::from_millis(500),
+            "{:?}",
+            t0.elapsed()
+        );
     }
 
     #[test]
