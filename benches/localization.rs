@@ -4,6 +4,12 @@
 //! written by `shared/baselines/localization_peers.py --dump DIR`) when it
 //! is set, else from a generated 1280×720 table scene with a target mask of
 //! about 3 % of the image. Public API of langgrasp-core / langgrasp-pcl only.
+//!
+//! `expansion_ellipse_15` is the `ExpansionLocalizer` end to end (region
+//! with positions, pixel indices and colours, plus the target indices);
+//! `expansion_ellipse_15_xyz` the same dilation and deprojection with the
+//! outputs of the peers' Python paths (positions; the pixel index is always
+//! kept).
 
 #![allow(missing_docs)] // criterion_group! generates undocumented items.
 
@@ -13,8 +19,8 @@ use common::scene;
 use criterion::{Criterion, criterion_group, criterion_main};
 use langgrasp_core::Localizer;
 use langgrasp_pcl::{
-    DepthRange, ExpansionLocalizer, MaskLocalizer, StructuringElement, deproject_full, dilate,
-    dilate_runs,
+    DepthRange, ExpansionLocalizer, MaskLocalizer, StructuringElement, deproject_full,
+    deproject_runs, dilate, dilate_runs,
 };
 use std::hint::black_box;
 use std::time::Duration;
@@ -48,11 +54,26 @@ fn localization(c: &mut Criterion) {
     g.bench_function("expansion_ellipse_15", |b| {
         b.iter(|| expansion.localize(black_box(&s.frame), black_box(&s.mask)))
     });
+    // The same kernel with the peers' outputs (positions, plus the pixel
+    // index every deprojection keeps): no colours, no target indices.
+    let range = DepthRange::default();
+    g.bench_function("expansion_ellipse_15_xyz", |b| {
+        b.iter(|| {
+            let runs = dilate_runs(black_box(&s.mask), &se);
+            deproject_runs(
+                &s.frame.depth,
+                &s.frame.intrinsics,
+                None,
+                range,
+                &runs,
+                None,
+            )
+        })
+    });
     let mask_only = MaskLocalizer::default();
     g.bench_function("mask_only", |b| {
         b.iter(|| mask_only.localize(black_box(&s.frame), black_box(&s.mask)))
     });
-    let range = DepthRange::default();
     g.bench_function("deproject_full", |b| {
         b.iter(|| deproject_full(black_box(&s.frame.depth), &s.frame.intrinsics, None, range))
     });

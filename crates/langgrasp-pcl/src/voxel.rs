@@ -41,8 +41,7 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud, 
             format!("{voxel_m} must be finite and positive"),
         ));
     }
-    check_cloud(cloud)?;
-    let Some((lo, hi)) = bounds(&cloud.points) else {
+    let Some((lo, hi)) = checked_bounds(cloud)? else {
         return Ok(PointCloud {
             points: Vec::new(),
             normals: cloud.normals.as_ref().map(|_| Vec::new()),
@@ -186,20 +185,37 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud, 
     })
 }
 
-/// Axis-aligned bounds of finite points, by plain per-axis compares (the
-/// NaN-aware `f32::min`/`max` and the generic `Point3::inf`/`sup` fold are
-/// several times slower; the points are known finite).
-pub(crate) fn bounds(points: &[Point3<f32>]) -> Option<(Point3<f32>, Point3<f32>)> {
-    let first = points.first()?;
+/// The cloud checked as [`check_cloud`] does and its bounds, in one pass
+/// over the points: the bounds by plain compares, finiteness by a running
+/// sum of `v · 0` (`NaN` exactly when some coordinate is not finite); only
+/// then is the full check run, for its precise error.
+fn checked_bounds(cloud: &PointCloud) -> Result<Option<(Point3<f32>, Point3<f32>)>, PclError> {
+    let n = cloud.points.len();
+    let lens_ok = [
+        cloud.normals.as_ref().map(Vec::len),
+        cloud.colors.as_ref().map(Vec::len),
+        cloud.pixels.as_ref().map(Vec::len),
+    ]
+    .iter()
+    .all(|l| l.is_none_or(|l| l == n));
+    let Some(first) = cloud.points.first() else {
+        check_cloud(cloud)?;
+        return Ok(None);
+    };
     let (mut lo, mut hi) = ([first.x, first.y, first.z], [first.x, first.y, first.z]);
-    for p in points {
+    let mut poison = [0f32; 3];
+    for p in &cloud.points {
         for i in 0..3 {
             let v = p[i];
             lo[i] = if v < lo[i] { v } else { lo[i] };
             hi[i] = if v > hi[i] { v } else { hi[i] };
+            poison[i] += v * 0.0;
         }
     }
-    Some((Point3::from(lo), Point3::from(hi)))
+    if !lens_ok || poison.iter().any(|v| v.is_nan()) {
+        check_cloud(cloud)?;
+    }
+    Ok(Some((Point3::from(lo), Point3::from(hi))))
 }
 
 /// An open-addressing map from packed voxel keys to first-occurrence slot
@@ -250,6 +266,33 @@ impl KeyTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fused check reports what `check_cloud` reports: a NaN or an
+    /// infinite coordinate anywhere, or a channel of the wrong length.
+    #[test]
+    fn fused_check_catches_bad_clouds() {
+        let good: Vec<Point3<f32>> = (0..50).map(|i| Point3::new(i as f32, 0.5, 1.0)).collect();
+        assert!(voxel_downsample(&PointCloud::from_points(good.clone()), 0.1).is_ok());
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            for at in [0usize, 17, 49] {
+                for axis in 0..3 {
+                    let mut pts = good.clone();
+                    pts[at][axis] = bad;
+                    let r = voxel_downsample(&PointCloud::from_points(pts), 0.1);
+                    assert!(
+                        matches!(r, Err(PclError::InvalidCloud { .. })),
+                        "{bad} at {at}"
+                    );
+                }
+            }
+        }
+        let mut c = PointCloud::from_points(good);
+        c.pixels = Some(vec![0; 49]);
+        assert!(matches!(
+            voxel_downsample(&c, 0.1),
+            Err(PclError::InvalidCloud { .. })
+        ));
+    }
 
     /// The three slot-assignment paths (dense grid, packed-key table,
     /// `[u64; 3]` hash map for grids beyond 2⁶⁴ cells) give the same voxels,
