@@ -185,11 +185,14 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud, 
     })
 }
 
+/// An axis-aligned box `(lo, hi)`.
+type Bounds = (Point3<f32>, Point3<f32>);
+
 /// The cloud checked as [`check_cloud`] does and its bounds, in one pass
 /// over the points: the bounds by plain compares, finiteness by a running
 /// sum of `v · 0` (`NaN` exactly when some coordinate is not finite); only
 /// then is the full check run, for its precise error.
-fn checked_bounds(cloud: &PointCloud) -> Result<Option<(Point3<f32>, Point3<f32>)>, PclError> {
+fn checked_bounds(cloud: &PointCloud) -> Result<Option<Bounds>, PclError> {
     let n = cloud.points.len();
     let lens_ok = [
         cloud.normals.as_ref().map(Vec::len),
