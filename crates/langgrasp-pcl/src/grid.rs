@@ -264,10 +264,11 @@ impl Grid {
         }
     }
 
-    /// The typical distance to the `k`-th nearest neighbour: the median
-    /// over up to 64 evenly spread points (exact searches), or `None` for a
-    /// cloud where it is zero or undefined.
-    pub(crate) fn median_kth(&self, k: usize) -> Option<f64> {
+    /// The typical distance to the `k`-th nearest neighbour and its spread:
+    /// the median and the 90th percentile over up to 64 evenly spread points
+    /// (exact searches), or `None` for a cloud where the median is zero or
+    /// undefined.
+    pub(crate) fn kth_distances(&self, k: usize) -> Option<(f64, f64)> {
         let n = self.len();
         let step = (n / 64).max(1);
         let mut scratch = Scratch::default();
@@ -285,7 +286,8 @@ impl Grid {
             .collect();
         kth.sort_by(f32::total_cmp);
         let med = f64::from(*kth.get(kth.len() / 2)?);
-        (med.is_finite() && med > 0.0).then_some(med)
+        let p90 = f64::from(*kth.get(kth.len() * 9 / 10)?);
+        (med.is_finite() && med > 0.0).then_some((med, p90))
     }
 
     /// The cell edge (metres).
@@ -326,7 +328,9 @@ fn keep_nearest(v: &mut Vec<(f32, u32)>, k: usize) {
 /// (`∞`: plain kNN) over `points`: a first grid at the densest edge the
 /// table allows finds the typical `k`-th neighbour distance `d_k`, the
 /// final edge is `min(1.1 · d_k, r · (1 + 1e-4))`. `None` when the cloud
-/// is too spread out for a dense grid (the caller falls back to a tree).
+/// is too spread out for a dense grid, or (for an edge set by `d_k`) its
+/// neighbour distances vary too much for one edge to suit every query: the
+/// caller falls back to a tree.
 pub(crate) fn grid_for_knn(points: &[Point3<f32>], k: usize, r2: f32) -> Option<Grid> {
     let n = points.len();
     if n == 0 {
@@ -335,13 +339,20 @@ pub(crate) fn grid_for_knn(points: &[Point3<f32>], k: usize, r2: f32) -> Option<
     let (_, _, h_min) = Grid::min_edge(points);
     let r = f64::from(r2).sqrt();
     let probe = Grid::new(points, h_min.max(f64::MIN_POSITIVE), 1.0e9)?;
-    let dk = probe.median_kth(k.min(n));
+    let dk = probe.kth_distances(k.min(n));
     let mut h = match dk {
-        Some(d) => 1.1 * d,
+        Some((d, _)) => 1.1 * d,
         None => h_min,
     };
-    if r.is_finite() {
-        h = h.min(r * (1.0 + 1e-4));
+    if r.is_finite() && r * (1.0 + 1e-4) < h {
+        // One ring always covers the search radius: density does not matter.
+        h = r * (1.0 + 1e-4);
+    } else if let Some((d, p90)) = dk
+        && p90 > 4.0 * d
+    {
+        // Neighbour distances spread widely (dense clusters among sparse
+        // points): the sparse queries would grow many rings; a tree adapts.
+        return None;
     }
     // A grid much coarser than wanted means a cloud spread over a huge box
     // (far outliers): each query would scan a crowd; leave it to the tree.

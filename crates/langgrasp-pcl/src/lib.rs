@@ -11,7 +11,8 @@
 //! - [`localize`]: the `Localizer`s (global, mask, expansion, box, scene
 //!   context);
 //! - [`normals`]: PCA normals from k-nearest or radius neighbourhoods
-//!   (kiddo kd-tree), oriented toward the camera;
+//!   (exact uniform-grid search, kiddo kd-tree for thinly spread clouds),
+//!   oriented toward the camera;
 //! - [`voxel`]: voxel-grid downsampling;
 //! - [`outlier`]: statistical outlier removal;
 //! - [`plane`]: seeded, deterministic RANSAC plane fitting (table removal);
