@@ -20,8 +20,11 @@
 //!    fingertips just above the table (the math is in the `support`
 //!    module's docs). The raw region and context also fill a depth buffer
 //!    of what the camera saw (the `freespace` module).
-//! 2. **Sample.** `samples` target points are drawn with a ChaCha8 generator
-//!    seeded by `seed` (deterministic). At a sample `p` the normal is
+//! 2. **Sample.** `samples` target points spread over the target are drawn
+//!    with a ChaCha8 generator seeded by `seed` (deterministic): a cubic
+//!    grid is sized to have about `samples` occupied cells, and one point
+//!    of each of `samples` of them is taken (random draws bunch up; spread
+//!    ones cover the part with fewer samples). At a sample `p` the normal is
 //!    averaged over its face (neighbours within `smooth_radius_m` agreeing
 //!    within 30°) and snapped to `up` within `snap_up_deg` of it, levelled
 //!    within `snap_up_deg` of the horizontal (top faces are approached
@@ -33,14 +36,17 @@
 //!    angles starting from `n × a` (perpendicular to the axis, which closes
 //!    a cylinder through its axis); approach `z = −n` tilted about `x` by
 //!    each of `tilts_deg` (tilting about the closing axis keeps the jaws
-//!    perpendicular to the faces they close on). With `antipodal_pairs`,
+//!    perpendicular to the faces they close on; with `camera_side_tilts`,
+//!    of a `±θ` pair only the one toward the camera). With `antipodal_pairs`,
 //!    Dex-Net's family too: the sample is one contact and the jaws close
 //!    along its inward normal `x = −n` (its friction cone is then met
 //!    exactly), approaching from above (the projection of `−up`, tilted
 //!    by `tilts_deg` about `x`) and along the camera ray; the opposite
 //!    contact is wherever the content ends, and its normal is scored.
 //! 4. **Placement and deepening.** In the hand frame (origin `p`), only
-//!    points in the finger-width slab `|y| ≤ h/2 + m` matter. With the hand
+//!    points in the finger-width slab `|y| ≤ h/2 + m` matter, from one
+//!    finger length behind `p` (farther obstacles on the approach are left
+//!    to the swept check of step 8) to the fingertips. With the hand
 //!    open to `W = max_opening_m` and centred on `p`, the palm front `b` is
 //!    pushed forward as deep as possible while collision-free:
 //!    `b = min( min_{|x−c| ≤ w/2+t+m} z − m ,  min_{w/2−m ≤ |x−c| ≤ w/2+t+m} z − L − m )`
@@ -68,18 +74,25 @@
 //!    is *seen* when some side-facing normal is within 45° of its outward
 //!    direction. A round item goes on past what was seen by `r·(1 − cos θ)`
 //!    (`θ` the smallest angle between a contact normal and the jaw's
-//!    outward direction, `r` half the seen extent; nothing when all
-//!    normals are turned by more than 70°, a box's edge): the hand is
-//!    opened and re-centred for that, and must still be free there.
+//!    outward direction, `r = extent / (cos θ_l + cos θ_r)` the radius of a
+//!    round section through the seen extremes; nothing, and `cos θ = 1`,
+//!    when all normals are turned by more than 70°, a box's edge): the
+//!    hand is opened and re-centred for that, and must still be free there.
 //! 6. **Filter.** At least `min_points` content points, fingertips at least
 //!    `min_depth_m` past the first contact, no jaw whose contact normals all
 //!    face the other jaw (`max_inner_cos`: that finger would be inside the
 //!    object, behind the visible surface), a share of at least
 //!    `min_target_fraction` of the content and of each contact patch on
 //!    the target (mask edges are where segmentation and dilation mislabel
-//!    points), approach not from below (`max_approach_up_deg`) nor from
-//!    the far side of the camera (`max_camera_angle_deg`), an antipodal
-//!    term (step 7) of at least `min_antipodal`.
+//!    points), content ending at least `m + 0.5 mm` inside both fingers
+//!    (content up to a finger goes on past it: an edge pinched across),
+//!    no unseen jaw whose contacts are the deep end of the content (a face
+//!    met head-on and running along the closing axis: nothing there for
+//!    that pad), no finger more than `max_finger_occluded` behind surfaces
+//!    the camera saw (in the item, or in what it hides), approach not from
+//!    below (`max_approach_up_deg`) nor from the far side of the camera
+//!    (`max_camera_angle_deg`), an antipodal term (step 7) of at least
+//!    `min_antipodal`.
 //! 7. **Score** (each term in `[0, 1]`, weighted by [`ScoreWeights`]):
 //!    - antipodal: the contact line `ℓ` joins the two contact points (a
 //!      jaw not seen is put level with the other); a seen jaw's normal at
@@ -89,7 +102,11 @@
 //!      (mean resultant length 0.75 → 0, 0.93 → 1: not across an edge) and
 //!      it spans the pad (0.25 → 0, 0.55 → 1 of the pad's width: not a
 //!      corner met by a pad turned across it). The term is the mean over
-//!      the jaws; an unseen jaw gets `unseen_credit` times the seen one's;
+//!      the jaws; an unseen jaw gets `unseen_credit` times the seen one's
+//!      (none when its normals turn toward the other jaw: the edge of what
+//!      was seen of a round item, which goes on under that finger); with
+//!      neither jaw seen (a low box's sides, the camera above) the term is
+//!      half the smaller credit;
 //!    - centring: `1 − |x̄ − c| / (w/2)` for the content's mean `x̄`;
 //!    - support: `½ min(1, n / 3·min_points) + ½ min(1, depth / (L − m))`;
 //!    - approach: `g·(1 − z·up)/2 + (1 − g)·(1 + z·r̂)/2` with `r̂` the ray
@@ -97,25 +114,29 @@
 //!      from the camera's side;
 //!    - visibility: the share of the swept gripper (sample points on every
 //!      box) not behind a surface the camera saw: a finger in the shadow of
-//!      the item may be inside it, or in whatever the item hides.
-//! 7. **Select** ([`crate::select`]): the intent re-ranks the good grasps;
-//!    then in rank order each candidate is checked against the whole swept
+//!      the item may be inside it, or in whatever the item hides (scored
+//!      for the best candidates by the other terms only; the rest count as
+//!      unseen).
+//! 8. **Select** ([`crate::select`]): the intent re-ranks the good grasps;
+//!    then in rank order each candidate is suppressed if it duplicates a
+//!    kept grasp ([`crate::nms()`]), else checked against the whole swept
 //!    gripper model ([`crate::collision`], the part of the approach path
-//!    beyond the local neighbourhood included), suppressed if it duplicates
-//!    a kept grasp ([`crate::nms()`]), and checked once more against the
-//!    full-resolution context with no margin, until `max_grasps` are kept.
+//!    beyond the local neighbourhood included) with the downsampled
+//!    obstacles and the margin, and once more against the full-resolution
+//!    context with no margin (both binned in grids: a query visits only the
+//!    cells along each box), until `max_grasps` are kept.
 
 use crate::collision::{CollisionChecker, Tree, build_tree};
 use crate::error::GraspError;
-use crate::freespace::{FreeSpace, estimate_pitch, occluded_share};
+use crate::freespace::{FreeSpace, estimate_pitch, finger_occlusion, occluded_share};
 use crate::post::{Finish, finish};
 use crate::select::TaskConfig;
 use crate::support::Support;
 use kiddo::SquaredEuclidean;
 use langgrasp_core::{Error, Grasp, GraspDetector, GraspIntent, Gripper, Localization, PointCloud};
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
-use rand::SeedableRng;
 use rand::seq::index::sample;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
@@ -141,7 +162,7 @@ impl Default for ScoreWeights {
             antipodal: 0.6,
             centring: 0.1,
             support: 0.1,
-            approach: 0.2,
+            approach: 0.4,
             visibility: 0.3,
         }
     }
@@ -171,6 +192,9 @@ pub struct AntipodalConfig {
     pub rolls: usize,
     /// Approach tilts about the closing axis, degrees from `−n`.
     pub tilts_deg: Vec<f32>,
+    /// Of two opposite tilts (`±θ`), try only the one toward the camera
+    /// (the approach term prefers it, and the camera saw that side).
+    pub camera_side_tilts: bool,
     /// Also sample the antipodal family: closing along the sample's inward
     /// normal (the sample is one contact), approaching from above (tilted
     /// by `tilts_deg` about the closing axis) and along the camera ray.
@@ -220,6 +244,9 @@ pub struct AntipodalConfig {
     /// the other jaw with a cosine above this (the finger would be inside
     /// the object, behind the surface the camera sees).
     pub max_inner_cos: f32,
+    /// Largest share of a finger (at the grasp) behind surfaces the camera
+    /// saw (in `[0, 1]`; 1 disables the test).
+    pub max_finger_occluded: f32,
     /// Largest angle the approach may point above the horizontal, degrees.
     pub max_approach_up_deg: f32,
     /// Largest angle between the approach and the camera ray, degrees.
@@ -249,8 +276,9 @@ impl Default for AntipodalConfig {
             samples: 160,
             smooth_radius_m: 0.008,
             snap_up_deg: 10.0,
-            rolls: 4,
+            rolls: 2,
             tilts_deg: vec![0.0, 30.0, -30.0],
+            camera_side_tilts: true,
             antipodal_pairs: true,
             friction_coef: 0.4,
             clearance_m: 0.0015,
@@ -267,8 +295,9 @@ impl Default for AntipodalConfig {
             friction_margin_deg: 5.0,
             friction_falloff_deg: 15.0,
             unseen_credit: 0.5,
-            min_antipodal: 0.0,
+            min_antipodal: 0.05,
             max_inner_cos: 0.3,
+            max_finger_occluded: 0.3,
             max_approach_up_deg: 20.0,
             max_camera_angle_deg: 100.0,
             gravity_share: 0.7,
@@ -364,6 +393,7 @@ impl AntipodalConfig {
             ("min_target_fraction", self.min_target_fraction),
             ("min_antipodal", self.min_antipodal),
             ("unseen_credit", self.unseen_credit),
+            ("max_finger_occluded", self.max_finger_occluded),
             ("gravity_share", self.gravity_share),
         ] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -407,6 +437,10 @@ impl AntipodalConfig {
         self.task.validate()
     }
 }
+
+/// Candidates (best first by every other term) whose visibility term is
+/// computed.
+const VISIBILITY_EVALUATED: usize = 256;
 
 /// A candidate before selection.
 #[derive(Debug, Clone)]
@@ -463,6 +497,25 @@ impl AntipodalGraspDetector {
         let mut cands = prep.candidates(cfg, &intent);
         // best first; ties keep the deterministic generation order
         cands.sort_by(|a, b| b.quality.total_cmp(&a.quality));
+        if let Some(fs) = &prep.free {
+            // the visibility term (scored 1 so far) of the best
+            // `VISIBILITY_EVALUATED` by that bound; the rest are taken as
+            // unseen (they fall below every evaluated one they bounded)
+            let w = cfg.weights;
+            let share =
+                w.visibility / (w.antipodal + w.centring + w.support + w.approach + w.visibility);
+            let n = cands.len().min(VISIBILITY_EVALUATED);
+            for c in &mut cands[..n] {
+                c.quality -=
+                    share * occluded_share(fs, &c.grasp, &cfg.gripper, cfg.approach_sweep_m);
+                c.grasp.score = c.quality;
+            }
+            for c in &mut cands[n..] {
+                c.quality -= share;
+                c.grasp.score = c.quality;
+            }
+            cands.sort_by(|a, b| b.quality.total_cmp(&a.quality));
+        }
         let free: Vec<Point3<f32>> = prep
             .obstacles
             .iter()
@@ -484,6 +537,7 @@ impl AntipodalGraspDetector {
             max_grasps: cfg.max_grasps,
             task: &cfg.task,
             support: prep.support,
+            bounds: Some(prep.reach_bounds(cfg)),
         };
         Ok(finish(cands, &fin, &checker, loc, &intent))
     }
@@ -515,13 +569,22 @@ struct Prepared {
     on_support: Vec<bool>,
     support: Option<Support>,
     tree: Tree,
-    target_tree: Tree,
     /// What the camera saw to be free.
     free: Option<FreeSpace>,
 }
 
+/// A neighbour in a family's frame: along the closing axis, and along its
+/// base frame's `y0`, `z0`.
+#[derive(Clone, Copy, Default)]
+struct FamilyPoint {
+    x: f32,
+    u: f32,
+    v: f32,
+    idx: u32,
+}
+
 /// A point of the hand slab: position in the hand frame and its index.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 struct SlabPoint {
     x: f32,
     y: f32,
@@ -617,7 +680,6 @@ impl Prepared {
             Some(s) => support_points(s, &obstacles, &tree, cfg.voxel_m),
             None => vec![false; obstacles.len()],
         };
-        let target_tree = build_tree(&work.points[..n_target]);
         let free = {
             let t = &work.points[..n_target];
             let mut ranges: Vec<f32> = t
@@ -651,9 +713,27 @@ impl Prepared {
             on_support,
             support,
             tree,
-            target_tree,
             free,
         }))
+    }
+
+    /// The target's bounding box widened by the farthest any part of a
+    /// grasp's swept gripper can be from a target point.
+    fn reach_bounds(&self, cfg: &AntipodalConfig) -> (Vector3<f32>, Vector3<f32>) {
+        let g = &cfg.gripper;
+        let reach = g.max_opening_m
+            + g.finger_thickness_m
+            + g.finger_width_m
+            + g.finger_length_m
+            + g.palm_depth_m
+            + cfg.approach_sweep_m;
+        let mut lo = Vector3::repeat(f32::INFINITY);
+        let mut hi = Vector3::repeat(f32::NEG_INFINITY);
+        for p in &self.work[..self.n_target] {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        (lo.add_scalar(-reach), hi.add_scalar(reach))
     }
 
     fn candidates(&self, cfg: &AntipodalConfig, intent: &GraspIntent) -> Vec<Candidate> {
@@ -661,15 +741,18 @@ impl Prepared {
         let picks: Vec<usize> = if cfg.samples >= self.n_target {
             (0..self.n_target).collect()
         } else {
-            let mut v = sample(&mut rng, self.n_target, cfg.samples).into_vec();
-            v.sort_unstable();
-            v
+            spread_samples(
+                &self.work[..self.n_target],
+                cfg.samples,
+                cfg.voxel_m,
+                &mut rng,
+            )
         };
         let g = &cfg.gripper;
         let m = cfg.clearance_m;
         let reach_x = g.max_opening_m * 0.5 + cfg.width_margin_m + g.finger_thickness_m + m;
         let reach_y = g.finger_width_m * 0.5 + m;
-        let reach_z = g.finger_length_m + g.palm_depth_m + 0.02;
+        let reach_z = g.finger_length_m;
         let r_near = (reach_x * reach_x + reach_y * reach_y + reach_z * reach_z).sqrt();
         let ctx = SampleCtx {
             cfg,
@@ -682,7 +765,9 @@ impl Prepared {
                 .iter()
                 .map(|t| {
                     let r = t.to_radians();
-                    (r.cos(), r.sin())
+                    // a tilt whose opposite is also asked for may be pruned
+                    let paired = *t != 0.0 && cfg.tilts_deg.iter().any(|u| *u == -*t);
+                    (r.cos(), r.sin(), paired && cfg.camera_side_tilts)
                 })
                 .collect(),
         };
@@ -703,11 +788,24 @@ impl Prepared {
         let Some(n) = n.try_normalize(1e-6) else {
             return Vec::new();
         };
-        // principal axis of the target within half the opening
+        // every obstacle within reach of a hand at p (off the support), in
+        // one query; the target among them within half the opening frames
+        // the sample
+        let neigh: Vec<(Vector3<f32>, u32)> = self
+            .tree
+            .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], s.r_near2)
+            .iter()
+            .filter(|q| !self.on_support[q.item as usize])
+            .map(|q| (self.obstacles[q.item as usize] - p, q.item))
+            .collect();
         let r_axis = cfg.gripper.max_opening_m * 0.5;
-        let local = self
-            .target_tree
-            .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], r_axis * r_axis);
+        let r_axis2 = r_axis * r_axis;
+        let n_target = self.n_target as u32;
+        let local = || {
+            neigh
+                .iter()
+                .filter(move |(d, idx)| *idx < n_target && d.norm_squared() <= r_axis2)
+        };
         // the normal smoothed over the face nearby (neighbours within
         // `smooth_radius_m` whose normals agree within 30°), snapped to `up`
         // when it is within `snap_up_deg` of it (levelled when within that
@@ -715,9 +813,9 @@ impl Prepared {
         let cos30 = 30f32.to_radians().cos();
         let r_s2 = cfg.smooth_radius_m * cfg.smooth_radius_m;
         let mut n_sum = Vector3::zeros();
-        for q in &local {
-            let nq = self.normals[q.item as usize];
-            if q.distance <= r_s2 && nq.dot(&n) > cos30 {
+        for (d, idx) in local() {
+            let nq = self.normals[*idx as usize];
+            if d.norm_squared() <= r_s2 && nq.dot(&n) > cos30 {
                 n_sum += nq;
             }
         }
@@ -732,12 +830,12 @@ impl Prepared {
             // a side face: level, so the jaws closing along it stay level
             n = h;
         }
-        // on the same face only: neighbours whose normals agree within 30°
+        // principal axis of the target within half the opening, on the same
+        // face only: neighbours whose normals agree within 30°
         let axis = principal_axis(
-            local
-                .iter()
-                .filter(|q| self.normals[q.item as usize].dot(&n) > cos30)
-                .map(|q| self.work[q.item as usize]),
+            local()
+                .filter(|(_, idx)| self.normals[*idx as usize].dot(&n) > cos30)
+                .map(|(d, _)| Point3::from(*d)),
         );
         let mut t1 = n.cross(&axis);
         if t1.norm() < 0.3 {
@@ -750,72 +848,130 @@ impl Prepared {
         }
         let t1 = t1.normalize();
         let t2 = n.cross(&t1);
-        let neigh: Vec<(Vector3<f32>, u32)> = self
-            .tree
-            .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], s.r_near2)
-            .iter()
-            .filter(|q| !self.on_support[q.item as usize])
-            .map(|q| (self.obstacles[q.item as usize] - p, q.item))
-            .collect();
         let ray = (p - s.intent.camera_position)
             .try_normalize(1e-9)
             .unwrap_or(Vector3::z());
         let mut out = Vec::new();
-        let mut filtered: Vec<(f32, Vector3<f32>, u32)> = Vec::with_capacity(neigh.len());
+        let mut filtered: Vec<FamilyPoint> = Vec::with_capacity(neigh.len());
         let mut slab: Vec<SlabPoint> = Vec::with_capacity(neigh.len());
-        // (closing axis, approach axes) families
-        let mut families: Vec<(Vector3<f32>, Vec<Vector3<f32>>)> = Vec::new();
+        // (closing axis, base approach, approach axes) families; every
+        // approach of a family is a turn of its base about the closing axis
+        #[allow(clippy::type_complexity)]
+        let mut families: Vec<(
+            Vector3<f32>,
+            Vector3<f32>,
+            Vec<Vector3<f32>>,
+            Option<(f32, f32)>,
+        )> = Vec::new();
         let a0 = -n;
         for k in 0..cfg.rolls {
             let phi = std::f32::consts::PI * k as f32 / cfg.rolls as f32;
             let x = t1 * phi.cos() + t2 * phi.sin();
             let xa = x.cross(&a0);
-            families.push((x, s.tilts.iter().map(|&(c, sn)| a0 * c + xa * sn).collect()));
+            let toward = xa.dot(&ray);
+            families.push((
+                x,
+                a0,
+                s.tilts
+                    .iter()
+                    .filter(|&&(_, sn, prune)| !prune || sn * toward >= 0.0)
+                    .map(|&(c, sn, _)| a0 * c + xa * sn)
+                    .collect(),
+                Some((phi.cos(), phi.sin())),
+            ));
         }
         if cfg.antipodal_pairs {
             // the sample is the left contact: closing along its inward normal
             let x = -n;
             let perp = |v: Vector3<f32>| (v - x * v.dot(&x)).try_normalize(0.3);
-            let mut zs = Vec::new();
             if let Some(z0) = perp(-s.intent.up).or_else(|| perp(ray)) {
                 let xz = x.cross(&z0);
-                zs.extend(s.tilts.iter().map(|&(c, sn)| z0 * c + xz * sn));
+                let toward = xz.dot(&ray);
+                let mut zs: Vec<Vector3<f32>> = s
+                    .tilts
+                    .iter()
+                    .filter(|&&(_, sn, prune)| !prune || sn * toward >= 0.0)
+                    .map(|&(c, sn, _)| z0 * c + xz * sn)
+                    .collect();
+                if let Some(z1) = perp(ray)
+                    && zs.iter().all(|z| z.dot(&z1) < 15f32.to_radians().cos())
+                {
+                    zs.push(z1);
+                }
+                families.push((x, z0, zs, None));
             }
-            if let Some(z1) = perp(ray)
-                && zs.iter().all(|z| z.dot(&z1) < 15f32.to_radians().cos())
-            {
-                zs.push(z1);
-            }
-            families.push((x, zs));
         }
         let up_lim = cfg.max_approach_up_deg.to_radians().sin();
         let cam_lim = cfg.max_camera_angle_deg.to_radians().cos();
-        for (x, zs) in families {
-            filtered.clear();
-            for &(d, idx) in &neigh {
-                let xx = d.dot(&x);
-                if xx.abs() <= s.reach_x {
-                    filtered.push((xx, d, idx));
+        // nothing at or beyond the fingertips of a hand whose palm is in
+        // front of p matters (the palm front is at most `−m`)
+        let z_far = cfg.gripper.finger_length_m;
+        // the neighbours along t1, t2 and a0 = −n, once for every roll family
+        let base: Vec<[f32; 3]> = if cfg.rolls > 0 {
+            neigh
+                .iter()
+                .map(|(d, _)| [d.dot(&t1), d.dot(&t2), d.dot(&a0)])
+                .collect()
+        } else {
+            Vec::new()
+        };
+        for (x, z0, zs, roll) in families {
+            // coordinates along the closing axis and the family's base frame
+            // (y0, z0); an approach z = c·z0 − s·y0 then has
+            // y = c·u + s·v and z = c·v − s·u
+            let y0 = z0.cross(&x);
+            // (branch-free compaction: every point is written, the kept
+            // ones advance the length)
+            filtered.resize(neigh.len(), FamilyPoint::default());
+            let mut kept = 0;
+            match roll {
+                // a roll family: x = cφ·t1 + sφ·t2, z0 = a0, y0 = sφ·t1 − cφ·t2
+                Some((cp, sp)) => {
+                    for (&[a, b, v], &(_, idx)) in base.iter().zip(&neigh) {
+                        let xx = cp * a + sp * b;
+                        filtered[kept] = FamilyPoint {
+                            x: xx,
+                            u: sp * a - cp * b,
+                            v,
+                            idx,
+                        };
+                        kept += usize::from(xx.abs() <= s.reach_x);
+                    }
+                }
+                None => {
+                    for &(d, idx) in &neigh {
+                        let xx = d.dot(&x);
+                        filtered[kept] = FamilyPoint {
+                            x: xx,
+                            u: d.dot(&y0),
+                            v: d.dot(&z0),
+                            idx,
+                        };
+                        kept += usize::from(xx.abs() <= s.reach_x);
+                    }
                 }
             }
+            filtered.truncate(kept);
             for z in zs {
                 // reachability gates
                 if z.dot(&s.intent.up) > up_lim || z.dot(&ray) < cam_lim {
                     continue;
                 }
-                let y = z.cross(&x);
-                slab.clear();
-                for &(xx, d, idx) in &filtered {
-                    let yy = d.dot(&y);
-                    if yy.abs() <= s.reach_y {
-                        slab.push(SlabPoint {
-                            x: xx,
-                            y: yy,
-                            z: d.dot(&z),
-                            idx,
-                        });
-                    }
+                let (c, sn) = (z.dot(&z0), -z.dot(&y0));
+                slab.resize(filtered.len(), SlabPoint::default());
+                let mut kept = 0;
+                for q in &filtered {
+                    let yy = c * q.u + sn * q.v;
+                    let zz = c * q.v - sn * q.u;
+                    slab[kept] = SlabPoint {
+                        x: q.x,
+                        y: yy,
+                        z: zz,
+                        idx: q.idx,
+                    };
+                    kept += usize::from((yy.abs() <= s.reach_y) & (zz < z_far));
                 }
+                slab.truncate(kept);
                 if let Some(c) = self.place(cfg, s, &slab, p, x, z, ray) {
                     out.push(c);
                 }
@@ -858,15 +1014,13 @@ impl Prepared {
         for iter in 0..3 {
             // deepest collision-free palm position
             let half = w * 0.5;
+            // (branch-free: the loops below vectorise)
+            let (col, inner) = (half + t + m, half - m);
             let mut lim = f32::INFINITY;
             for q in slab {
                 let dx = (q.x - c).abs();
-                if dx <= half + t + m {
-                    lim = lim.min(q.z - m);
-                    if dx >= half - m {
-                        lim = lim.min(q.z - l - m);
-                    }
-                }
+                let v = if dx >= inner { q.z - l - m } else { q.z - m };
+                lim = lim.min(if dx <= col { v } else { f32::INFINITY });
             }
             b = lim - 1e-4;
             capped = false;
@@ -891,10 +1045,12 @@ impl Prepared {
             let mut lo = f32::INFINITY;
             let mut hi = f32::NEG_INFINITY;
             for q in slab {
-                if q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l {
-                    lo = lo.min(q.x);
-                    hi = hi.max(q.x);
-                }
+                let inside = (q.idx < n_work)
+                    & ((q.x - c).abs() < half - m)
+                    & (q.z > b + m)
+                    & (q.z <= b + l);
+                lo = lo.min(if inside { q.x } else { f32::INFINITY });
+                hi = hi.max(if inside { q.x } else { f32::NEG_INFINITY });
             }
             if !lo.is_finite() {
                 return None;
@@ -921,11 +1077,14 @@ impl Prepared {
         let in_content = |q: &SlabPoint| {
             q.idx < n_work && (q.x - c).abs() < half - m && q.z > b + m && q.z <= b + l
         };
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
         for q in slab.iter().filter(|q| in_content(q)) {
             cnt += 1;
             tcnt += usize::from((q.idx as usize) < self.n_target);
             zmin = zmin.min(q.z);
             xsum += q.x;
+            lo = lo.min(q.x);
+            hi = hi.max(q.x);
             if q.y.abs() <= fw {
                 if q.x < plo {
                     plo = q.x;
@@ -937,9 +1096,14 @@ impl Prepared {
                 }
             }
         }
+        // content reaching a finger goes on past it: that finger would
+        // close on nothing or run into the item (a pinch across an edge)
+        let slack = m + EDGE_SLACK_M;
         if cnt < cfg.min_points
             || !plo.is_finite()
             || (tcnt as f32) < cfg.min_target_fraction * cnt as f32
+            || lo < c - half + slack
+            || hi > c + half - slack
         {
             return None;
         }
@@ -979,18 +1143,22 @@ impl Prepared {
             plo_z < tip - cfg.contact_band_m,
             phi_z < tip - cfg.contact_band_m,
         ];
-        for q in slab.iter().filter(|q| in_content(q) && q.y.abs() <= fw) {
+        for q in slab.iter().filter(|q| {
+            (q.x - plo <= band || phi - q.x <= band) && q.y.abs() <= fw && in_content(q)
+        }) {
             let raw = self.normals[q.idx as usize];
             let tgt = (q.idx as usize) < self.n_target;
+            let side = raw.dot(&z).abs() < SIDE_COS;
+            let along = raw.dot(&x);
             for (k, jaw) in jaws.iter_mut().enumerate() {
                 let (reach, out) = if k == 0 {
-                    (q.x - plo, -raw.dot(&x))
+                    (q.x - plo, -along)
                 } else {
-                    (phi - q.x, raw.dot(&x))
+                    (phi - q.x, along)
                 };
                 if reach <= band {
                     let nn = if level[k] { raw - z * raw.dot(&z) } else { raw };
-                    jaw.add(q, &nn, out, tgt, raw.dot(&z).abs() < SIDE_COS);
+                    jaw.add(q, &nn, out, tgt, side);
                 }
             }
         }
@@ -1004,18 +1172,21 @@ impl Prepared {
         }
         // a round item goes on past what the camera saw where a jaw's best
         // normal is still turned away from the jaw by θ: on a section of
-        // radius r ≈ half the seen extent, by r·(1 − cos θ). (Normals all
-        // turned further than 70° are a box's edge: its hidden face drops
-        // straight down.) The hand is opened and re-centred for it, and the
-        // new finger columns must still be free.
-        let r_est = 0.5 * (phi - plo);
-        let hidden = |j: &JawPatch| {
+        // radius r, the seen extreme is r·cos θ from the centre, so
+        // r = seen extent / (cos θ_l + cos θ_r) and the item goes on by
+        // r·(1 − cos θ). (Normals all turned further than 70° are a box's
+        // edge: its hidden face drops straight down, cos θ counts as 1.)
+        // The hand is opened and re-centred for it, and the new finger
+        // columns must still be free.
+        let cos_of = |j: &JawPatch| {
             if j.best_out > ROUND_COS {
-                r_est * (1.0 - j.best_out.min(1.0))
+                j.best_out.min(1.0)
             } else {
-                0.0
+                1.0
             }
         };
+        let r_est = (phi - plo) / (cos_of(&jaws[0]) + cos_of(&jaws[1]));
+        let hidden = |j: &JawPatch| r_est * (1.0 - cos_of(j));
         let (lo_h, hi_h) = (plo - hidden(&jaws[0]), phi + hidden(&jaws[1]));
         if hi_h - lo_h + 2.0 * m > g.max_opening_m {
             return None;
@@ -1085,11 +1256,36 @@ impl Prepared {
         let (ql, qr) = (q_jaw(&jaws[0], -1.0), q_jaw(&jaws[1], 1.0));
         // an unseen jaw (the far side) gets part of the seen one's quality:
         // most items are symmetric about the closing plane, not all
-        let u = cfg.unseen_credit;
+        // (none where the unseen jaw's normals turn toward the other jaw:
+        // that is the edge of what was seen of a round item, which goes on
+        // under the finger)
+        // (and none for a jaw whose side-facing contacts are all turned
+        // away from it: a face seen running along the closing axis, on
+        // which the pad would slide)
+        // an unseen jaw whose contacts are the deep end of what lies between
+        // the fingers faces a surface the hand meets head-on, running along
+        // the closing axis: nothing is there for that pad to close on (a
+        // hidden face lies beyond an edge seen near the first contact)
+        let deep = |j: &JawPatch| j.sum.z / j.n.max(1) as f32 - zmin > 0.5 * depth;
+        if jaws
+            .iter()
+            .any(|j| !j.observed() && j.n_side < 2 && deep(j))
+        {
+            return None;
+        }
+        let credit = |j: &JawPatch| {
+            cfg.unseen_credit
+                * ((j.best_out - UNSEEN_TURN.0) / (UNSEEN_TURN.1 - UNSEEN_TURN.0)).clamp(0.0, 1.0)
+        };
+        // neither jaw seen (a low box's sides, the camera above): nothing
+        // says the contacts are good or bad; the edges seen near both
+        // first contacts get half the credit of one unseen jaw
+        let blind = |j: &JawPatch| if j.n_side >= 2 { 0.0 } else { credit(j) };
         let antipodal = match (jaws[0].observed(), jaws[1].observed()) {
-            (true, false) => 0.5 * ql * (1.0 + u),
-            (false, true) => 0.5 * qr * (1.0 + u),
-            _ => 0.5 * (ql + qr),
+            (true, false) => 0.5 * ql * (1.0 + credit(&jaws[1])),
+            (false, true) => 0.5 * qr * (1.0 + credit(&jaws[0])),
+            (false, false) => 0.5 * blind(&jaws[0]).min(blind(&jaws[1])),
+            (true, true) => 0.5 * (ql + qr),
         };
         if antipodal < cfg.min_antipodal {
             return None;
@@ -1103,10 +1299,16 @@ impl Prepared {
         let wts = cfg.weights;
         let center = p + x * c + z * zmin;
         let mut grasp = Grasp::from_axes(center, z, x, w, depth, g.finger_width_m).ok()?;
-        let visibility = match &self.free {
-            Some(fs) => 1.0 - occluded_share(fs, &grasp, g, cfg.approach_sweep_m),
-            None => 1.0,
-        };
+        // a finger mostly behind what the camera saw is in the item, or in
+        // whatever the item hides
+        if let Some(fs) = &self.free
+            && finger_occlusion(fs, &grasp, g) > cfg.max_finger_occluded
+        {
+            return None;
+        }
+        // the visibility term is 1 here (an upper bound); the best
+        // candidates get theirs once all are ranked (`detect_grasps`)
+        let visibility = 1.0;
         let quality = (wts.antipodal * antipodal
             + wts.centring * centring
             + wts.support * support
@@ -1198,6 +1400,14 @@ impl JawPatch {
 /// approach to a hidden extreme is seen).
 const SEEN_COS: f32 = std::f32::consts::FRAC_1_SQRT_2;
 
+/// The content must end at least this much (beyond the clearance) inside
+/// each finger, metres.
+const EDGE_SLACK_M: f32 = 0.0005;
+
+/// An unseen jaw whose best normal has a cosine with its outward direction
+/// below the first value gets no credit, above the second full credit.
+const UNSEEN_TURN: (f32, f32) = (-0.1, 0.1);
+
 /// Contact normals turned further than this (cosine) from a jaw are
 /// taken for the flank of an edge, not of a round surface (70°).
 const ROUND_COS: f32 = 0.34;
@@ -1220,7 +1430,71 @@ struct SampleCtx<'a> {
     r_near2: f32,
     reach_x: f32,
     reach_y: f32,
-    tilts: Vec<(f32, f32)>,
+    /// `(cos, sin, prunable)` of each tilt: of a prunable ±θ pair only the
+    /// one toward the camera is tried.
+    tilts: Vec<(f32, f32, bool)>,
+}
+
+/// `k` (< `points.len()`) indices spread over `points`: a cubic grid's
+/// cell edge is searched until between `k` and `1.25·k` cells are occupied
+/// (from the surface estimate `e = v·√(n/k)` for `n` points `v` apart,
+/// corrected by `√(cells/k)`, a surface's cell count going as `1/e²`); `k`
+/// of those cells are drawn, and one point of each. Samples so spread
+/// cover the target evenly where plain random draws bunch up, so fewer of
+/// them do. Sorted.
+fn spread_samples(
+    points: &[Point3<f32>],
+    k: usize,
+    spacing_m: f32,
+    rng: &mut ChaCha8Rng,
+) -> Vec<usize> {
+    let mut lo = Vector3::repeat(f32::INFINITY);
+    for p in points {
+        lo = lo.inf(&p.coords);
+    }
+    // (cell key, point) sorted by key
+    let cells_of = |edge: f32| {
+        let mut keys: Vec<(u64, u32)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let c = [0, 1, 2].map(|a| (((p.coords[a] - lo[a]) / edge) as u64).min(0x1f_ffff));
+                ((c[0] << 42) | (c[1] << 21) | c[2], i as u32)
+            })
+            .collect();
+        keys.sort_unstable();
+        let n = keys.windows(2).filter(|w| w[0].0 != w[1].0).count() + 1;
+        (keys, n)
+    };
+    let mut edge = spacing_m.max(1e-4) * (points.len() as f32 / k as f32).sqrt();
+    let (mut keys, mut n) = cells_of(edge);
+    let mut best: Option<(Vec<(u64, u32)>, usize)> = None;
+    for _ in 0..8 {
+        if n >= k {
+            let done = n * 4 <= k * 5;
+            best = Some((keys, n));
+            if done {
+                break;
+            }
+        }
+        // aim a little above k
+        edge *= (n as f32 / (1.1 * k as f32)).sqrt().clamp(0.5, 2.0);
+        (keys, n) = cells_of(edge);
+    }
+    let (keys, _) = best.unwrap_or_else(|| cells_of(1e-6));
+    // runs of equal keys are the cells
+    let mut cells: Vec<&[(u64, u32)]> = keys.chunk_by(|a, b| a.0 == b.0).collect();
+    if cells.len() > k {
+        let keep = sample(rng, cells.len(), k).into_vec();
+        cells = keep.into_iter().map(|c| cells[c]).collect();
+    }
+    let mut picks: Vec<usize> = cells
+        .iter()
+        .map(|c| c[rng.random_range(0..c.len())].1 as usize)
+        .collect();
+    picks.sort_unstable();
+    picks.dedup();
+    picks
 }
 
 /// Which points are the support itself: low (below the band) and in a

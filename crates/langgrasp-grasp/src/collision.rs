@@ -8,7 +8,6 @@
 //! space between the fingers (the closing region) is *not* part of the
 //! model: the object is supposed to be there.
 
-use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use langgrasp_core::{Grasp, Gripper, GripperBox};
 use nalgebra::{Point3, Vector3};
@@ -43,11 +42,14 @@ pub fn collision_boxes(
     [sweep(b.left_finger), sweep(b.right_finger), sweep(b.palm)]
 }
 
-/// A cloud prepared for gripper collision queries (kd-tree range queries
-/// on the bounding sphere of the swept gripper, then exact box tests).
+/// A cloud prepared for gripper collision queries: the points binned in a
+/// uniform grid (counting sort, cells of [`GRID_CELL_M`] or larger so that
+/// no side has more than [`GRID_MAX_SIDE`] cells). A query visits, for each
+/// swept box, the cells overlapping the box's world-frame bounding box,
+/// skips those whose bounding sphere misses the box, tests the points of
+/// the others and stops at the first point inside.
 pub struct CollisionChecker {
-    points: Vec<Point3<f32>>,
-    tree: Tree,
+    grid: PointGrid,
     gripper: Gripper,
     sweep_m: f32,
     margin_m: f32,
@@ -56,7 +58,7 @@ pub struct CollisionChecker {
 impl std::fmt::Debug for CollisionChecker {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CollisionChecker")
-            .field("points", &self.points.len())
+            .field("points", &self.grid.len())
             .field("gripper", &self.gripper)
             .field("sweep_m", &self.sweep_m)
             .field("margin_m", &self.margin_m)
@@ -66,14 +68,10 @@ impl std::fmt::Debug for CollisionChecker {
 
 impl CollisionChecker {
     /// Prepares `points` for queries with the given gripper, approach sweep
-    /// and margin (metres). Points beyond `u32::MAX` are ignored.
+    /// and margin (metres). Points that are not finite are ignored.
     pub fn new(points: Vec<Point3<f32>>, gripper: Gripper, sweep_m: f32, margin_m: f32) -> Self {
-        let mut points = points;
-        points.truncate(u32::MAX as usize);
-        let tree = build_tree(&points);
         CollisionChecker {
-            points,
-            tree,
+            grid: PointGrid::new(&points, None),
             gripper,
             sweep_m,
             margin_m,
@@ -82,19 +80,16 @@ impl CollisionChecker {
 
     /// Number of points checked against.
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.grid.len()
     }
 
     /// Whether there is nothing to collide with.
     pub fn is_empty(&self) -> bool {
-        self.points.is_empty()
+        self.grid.len() == 0
     }
 
     /// Whether any point lies inside the swept, inflated gripper of `grasp`.
     pub fn collides(&self, grasp: &Grasp) -> bool {
-        if self.points.is_empty() {
-            return false;
-        }
         let boxes = collision_boxes(
             &self.gripper,
             grasp.width_m,
@@ -102,16 +97,145 @@ impl CollisionChecker {
             self.sweep_m,
             self.margin_m,
         );
-        let (c, r) = bounding_sphere(&boxes);
-        let world_c = grasp.pose * c;
-        let inv = grasp.pose.inverse();
-        self.tree
-            .within_unsorted::<SquaredEuclidean>(&[world_c.x, world_c.y, world_c.z], r * r)
+        boxes.iter().any(|b| self.grid.any_in_box(grasp, b))
+    }
+}
+
+/// Cells of a [`CollisionChecker`] grid, metres (at least).
+pub const GRID_CELL_M: f32 = 0.02;
+/// Most cells along a side of a [`CollisionChecker`] grid.
+pub const GRID_MAX_SIDE: usize = 128;
+
+/// Points binned in a dense uniform grid (compressed rows: the points of
+/// cell `k` are `points[start[k]..start[k + 1]]`).
+#[derive(Debug, Clone)]
+pub(crate) struct PointGrid {
+    points: Vec<Point3<f32>>,
+    start: Vec<u32>,
+    lo: Vector3<f32>,
+    cell: f32,
+    dims: [usize; 3],
+}
+
+impl PointGrid {
+    /// Bins the finite `points` (only those inside `bounds`, when given).
+    pub(crate) fn new(
+        points: &[Point3<f32>],
+        bounds: Option<(Vector3<f32>, Vector3<f32>)>,
+    ) -> PointGrid {
+        let inside = |p: &Point3<f32>| {
+            p.coords.iter().all(|c| c.is_finite())
+                && bounds.is_none_or(|(lo, hi)| {
+                    (0..3).all(|k| p.coords[k] >= lo[k] && p.coords[k] <= hi[k])
+                })
+        };
+        let mut lo = Vector3::repeat(f32::INFINITY);
+        let mut hi = Vector3::repeat(f32::NEG_INFINITY);
+        let mut n = 0usize;
+        for p in points.iter().filter(|p| inside(p)) {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+            n += 1;
+        }
+        if n == 0 || n > u32::MAX as usize {
+            return PointGrid {
+                points: Vec::new(),
+                start: vec![0, 0],
+                lo: Vector3::zeros(),
+                cell: 1.0,
+                dims: [1, 1, 1],
+            };
+        }
+        let ext = hi - lo;
+        let cell = GRID_CELL_M.max(ext.max() / GRID_MAX_SIDE as f32) * 1.0001;
+        let dims = [0, 1, 2].map(|k| ((ext[k] / cell) as usize + 1).min(GRID_MAX_SIDE));
+        let mut grid = PointGrid {
+            points: Vec::with_capacity(n),
+            start: vec![0; dims[0] * dims[1] * dims[2] + 1],
+            lo,
+            cell,
+            dims,
+        };
+        let keys: Vec<u32> = points
             .iter()
-            .any(|n| {
-                let q = inv * self.points[n.item as usize];
-                boxes.iter().any(|b| b.contains(&q))
-            })
+            .filter(|p| inside(p))
+            .map(|p| grid.key(p) as u32)
+            .collect();
+        for &k in &keys {
+            grid.start[k as usize + 1] += 1;
+        }
+        for k in 1..grid.start.len() {
+            grid.start[k] += grid.start[k - 1];
+        }
+        let mut fill = grid.start.clone();
+        grid.points = vec![Point3::origin(); n];
+        for (p, &k) in points.iter().filter(|p| inside(p)).zip(&keys) {
+            let slot = &mut fill[k as usize];
+            grid.points[*slot as usize] = *p;
+            *slot += 1;
+        }
+        grid
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    #[inline]
+    fn coord(&self, v: f32, k: usize) -> usize {
+        (((v - self.lo[k]) / self.cell).max(0.0) as usize).min(self.dims[k] - 1)
+    }
+
+    #[inline]
+    fn key(&self, p: &Point3<f32>) -> usize {
+        let [i, j, k] = [0, 1, 2].map(|a| self.coord(p.coords[a], a));
+        (k * self.dims[1] + j) * self.dims[0] + i
+    }
+
+    /// Whether any point lies in box `b` of `grasp`'s frame.
+    pub(crate) fn any_in_box(&self, grasp: &Grasp, b: &GripperBox) -> bool {
+        if self.points.is_empty() {
+            return false;
+        }
+        let rot = grasp.pose.rotation.to_rotation_matrix();
+        let m = rot.matrix();
+        let centre = grasp.pose * b.center;
+        // world half extents of the box's bounding box
+        let he = m.abs() * b.half_extents;
+        let (wlo, whi) = (centre.coords - he, centre.coords + he);
+        for k in 0..3 {
+            if whi[k] < self.lo[k] || wlo[k] > self.lo[k] + self.cell * self.dims[k] as f32 {
+                return false;
+            }
+        }
+        let r = [0, 1, 2].map(|k| (self.coord(wlo[k], k), self.coord(whi[k], k)));
+        let inv = grasp.pose.inverse();
+        let half_diag = 0.5 * self.cell * 3f32.sqrt();
+        for kz in r[2].0..=r[2].1 {
+            for ky in r[1].0..=r[1].1 {
+                for kx in r[0].0..=r[0].1 {
+                    let cell_c = self.lo
+                        + Vector3::new(kx as f32 + 0.5, ky as f32 + 0.5, kz as f32 + 0.5)
+                            * self.cell;
+                    // the cell's sphere against the box, in the box's frame
+                    let d = (inv * Point3::from(cell_c)) - b.center;
+                    let out = Vector3::new(
+                        (d.x.abs() - b.half_extents.x).max(0.0),
+                        (d.y.abs() - b.half_extents.y).max(0.0),
+                        (d.z.abs() - b.half_extents.z).max(0.0),
+                    );
+                    if out.norm_squared() > half_diag * half_diag {
+                        continue;
+                    }
+                    let key = (kz * self.dims[1] + ky) * self.dims[0] + kx;
+                    let (s, e) = (self.start[key] as usize, self.start[key + 1] as usize);
+                    if self.points[s..e].iter().any(|p| b.contains(&(inv * p))) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
     }
 }
 

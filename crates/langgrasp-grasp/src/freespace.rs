@@ -7,7 +7,9 @@
 //! on that ray in front of `o` was seen through, so it is free. The buffer
 //! is an angular grid (gnomonic projection on the plane facing the target,
 //! cells `cell_scale` pixel pitches wide) holding per cell the nearest
-//! observed range `ρ_min`. A point `q` at range `ρ` in a cell is
+//! observed depth `ρ_min` along the view axis (in a cell that narrow,
+//! depth orders the points of a ray as their range does). A point `q` at
+//! depth `ρ` in a cell is
 //! - **free** when `ρ ≤ ρ_min + tol` (in front of, or at, the nearest
 //!   surface seen there),
 //! - **occluded** when it is behind that surface,
@@ -138,7 +140,9 @@ impl FreeSpace {
         Some(fs)
     }
 
-    /// Tangent-plane coordinates and range of `p`; `None` behind the camera.
+    /// Tangent-plane coordinates and depth along the view axis of `p`
+    /// (within one narrow cell, depth orders points as range does);
+    /// `None` behind the camera.
     #[inline]
     fn project(&self, p: &Point3<f32>) -> Option<(f32, f32, f32)> {
         let d = p - self.cam;
@@ -146,15 +150,17 @@ impl FreeSpace {
         if depth <= 1e-3 {
             return None;
         }
-        Some((d.dot(&self.e1) / depth, d.dot(&self.e2) / depth, d.norm()))
+        let inv = 1.0 / depth;
+        Some((d.dot(&self.e1) * inv, d.dot(&self.e2) * inv, depth))
     }
 
     #[inline]
     fn cell_of(&self, p: &Point3<f32>) -> Option<(usize, f32)> {
         let (a, b, r) = self.project(p)?;
-        let i = ((a - self.a0) * self.inv_cell).floor();
-        let j = ((b - self.b0) * self.inv_cell).floor();
-        if i < 0.0 || j < 0.0 || i >= self.nx as f32 || j >= self.ny as f32 {
+        let i = (a - self.a0) * self.inv_cell;
+        let j = (b - self.b0) * self.inv_cell;
+        // (non-negative, so truncation is the floor)
+        if !(i >= 0.0 && j >= 0.0 && i < self.nx as f32 && j < self.ny as f32) {
             return None;
         }
         Some((j as usize * self.nx + i as usize, r))
@@ -211,6 +217,33 @@ pub(crate) fn occluded_share(
         }
     }
     occluded as f32 / n.max(1) as f32
+}
+
+/// The larger of the two fingers' shares (at the grasp pose, no sweep, on
+/// a 2 × 2 × 4 grid of points each) that lie behind a surface the camera
+/// saw.
+pub(crate) fn finger_occlusion(fs: &FreeSpace, grasp: &Grasp, gripper: &Gripper) -> f32 {
+    let boxes = gripper.boxes(grasp.width_m, grasp.depth_m);
+    let mut worst = 0.0f32;
+    for b in [&boxes.left_finger, &boxes.right_finger] {
+        let mut occluded = 0usize;
+        for i in 0..2 {
+            for j in 0..2 {
+                for l in 0..4 {
+                    let t = |c: usize, s: usize| (c as f32 + 0.5) / s as f32 * 2.0 - 1.0;
+                    let local = b.center
+                        + Vector3::new(
+                            t(i, 2) * b.half_extents.x,
+                            t(j, 2) * b.half_extents.y,
+                            t(l, 4) * b.half_extents.z,
+                        );
+                    occluded += usize::from(fs.seen(&(grasp.pose * local)) == Seen::Occluded);
+                }
+            }
+        }
+        worst = worst.max(occluded as f32 / 16.0);
+    }
+    worst
 }
 
 /// The estimated angular pitch of the observations: `raw` points on the

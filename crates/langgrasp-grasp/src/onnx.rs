@@ -501,6 +501,7 @@ impl OnnxGraspDetector {
             max_grasps: cfg.max_grasps,
             task: &cfg.task,
             support: None,
+            bounds: None,
         };
         Ok(finish(cands, &fin, &checker, loc, &intent))
     }

@@ -2,12 +2,12 @@
 //! restriction, task-aware ranking, collision filtering and NMS.
 
 use crate::antipodal::Candidate;
-use crate::collision::{CollisionChecker, collides_linear};
+use crate::collision::{CollisionChecker, PointGrid, collision_boxes};
 use crate::nms::is_duplicate;
 use crate::select::{TaskConfig, task_rank};
 use crate::support::Support;
 use langgrasp_core::{Grasp, GraspIntent, GraspTarget, Gripper, Localization};
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use std::borrow::Cow;
 
 /// What the final selection needs.
@@ -21,6 +21,9 @@ pub(crate) struct Finish<'a> {
     /// The support plane under the target, when one was found: its points
     /// are not obstacles, the plane itself is (analytically).
     pub support: Option<Support>,
+    /// Where a kept grasp's gripper can be (the targets' bounds widened by
+    /// the gripper's reach); points outside are not checked. `None`: all.
+    pub bounds: Option<(Vector3<f32>, Vector3<f32>)>,
 }
 
 /// Ranks `cands` (sorted best quality first) for the intent, then walks
@@ -49,6 +52,16 @@ pub(crate) fn finish(
         (Some(_), true) => Cow::Owned(off_support(&loc.region.points)),
         _ => Cow::Borrowed(&loc.region.points),
     };
+    let ctx_grid = PointGrid::new(&full_ctx, f.bounds);
+    let region_grid = loc
+        .context
+        .is_some()
+        .then(|| PointGrid::new(&full_region, f.bounds));
+    let exact = |g: &Grasp, grid: &PointGrid| {
+        collision_boxes(f.gripper, g.width_m, g.depth_m, f.sweep_m, 0.0)
+            .iter()
+            .any(|b| grid.any_in_box(g, b))
+    };
     let target = GraspTarget {
         object: intent.object.clone(),
         part: intent.part.clone(),
@@ -67,9 +80,8 @@ pub(crate) fn finish(
         if f.support
             .is_some_and(|s| s.lowest_height(&g, f.gripper, f.sweep_m) < 0.5 * s.clearance_m)
             || checker.collides(&g)
-            || collides_linear(&g, f.gripper, f.sweep_m, 0.0, &full_ctx)
-            || (loc.context.is_some()
-                && collides_linear(&g, f.gripper, f.sweep_m, 0.0, &full_region))
+            || exact(&g, &ctx_grid)
+            || region_grid.as_ref().is_some_and(|r| exact(&g, r))
         {
             continue;
         }

@@ -133,7 +133,9 @@ fn nothing_returned_collides_with_the_context() {
     let c = Point3::new(0.0, 0.0, 0.04);
     let apple = sphere_surface(c, 0.04, 0.002);
     let shelf = plane_z(0.0, (-0.15, 0.15), (-0.15, 0.15), 0.003);
-    let above = plane_z(0.13, (-0.15, 0.15), (-0.15, 0.15), 0.003);
+    // (the board over the apple starts just behind its front, where the
+    // camera, 45° up in front, still sees the apple under it)
+    let above = plane_z(0.13, (-0.15, 0.15), (-0.02, 0.15), 0.003);
     let wall = plane_x(0.07, (-0.15, 0.15), (0.0, 0.13), 0.003);
     let neighbour = box_surface(
         Point3::new(-0.085, 0.0, 0.05),
