@@ -1,11 +1,17 @@
-//! Grasp detection speed on a ~30 k-point synthetic region, one thread.
+//! Grasp detection speed on synthetic regions, one thread (a one-thread
+//! rayon pool: the detector's only parallelism is rayon's).
 //!
 //! Region: the camera-visible surfaces of a 6 × 4 × 10 cm box, a 3 cm
-//! handle 15 cm long and an 8 cm apple on a table patch, sampled at about
-//! 1 mm with ±0.5 mm deterministic depth noise (the target issue's "30 k
-//! points"). `with_normals`: the region's normals are given;
-//! `estimate_normals`: the detector estimates them (downsampling and
-//! normals included in the time).
+//! handle 15 cm long and an 8 cm apple, sampled on a grid with ±0.5 mm
+//! deterministic depth noise. `antipodal_30k_1thread` (about 1 mm apart,
+//! the target issue's "30 k points"): `estimate_normals`, the detector
+//! estimates them (downsampling and normals included in the time);
+//! `with_normals`, the region's normals are given; `with_normals_80_samples`.
+//! `gpd_sizes_1thread`, at the sizes of GPD's published CPU timings for its
+//! geometric candidate generation (0.12 s for 2 k points and 100 samples;
+//! 6.9 s for 36 k points, 5.8 s of it normals): `2k_100_samples` (about
+//! 3.8 mm apart, 100 samples) and `36k_estimate_normals` (about 0.9 mm
+//! apart, default samples), normals estimated in both.
 // criterion_group! generates an undocumented public function.
 #![allow(missing_docs)]
 
@@ -39,13 +45,13 @@ impl Builder {
     }
 }
 
-fn region() -> PointCloud {
+/// The scene sampled every `step` metres.
+fn region(step: f32) -> PointCloud {
     let mut b = Builder {
         pts: Vec::new(),
         normals: Vec::new(),
         k: 1,
     };
-    let step = 0.00098f32;
     // box 6 x 4 x 10 cm at (-0.08, 0, 0.05)
     let c = Point3::new(-0.08, 0.0, 0.05);
     let h = [0.03f32, 0.02, 0.05];
@@ -94,7 +100,7 @@ fn region() -> PointCloud {
 }
 
 fn bench(c: &mut Criterion) {
-    let with_normals = region();
+    let with_normals = region(0.00098);
     let mut bare = with_normals.clone();
     bare.normals = None;
     eprintln!("region: {} points", with_normals.len());
@@ -130,6 +136,32 @@ fn bench(c: &mut Criterion) {
     .unwrap();
     g.bench_function("with_normals_80_samples", |b| {
         b.iter(|| pool.install(|| black_box(fast.detect(&loc_n, &intent).unwrap())))
+    });
+    g.finish();
+
+    let bare = |step: f32| {
+        let mut r = region(step);
+        r.normals = None;
+        Localization::from_region(r)
+    };
+    let (loc_2k, loc_36k) = (bare(0.0038), bare(0.00089));
+    eprintln!(
+        "GPD sizes: {} and {} points",
+        loc_2k.region.len(),
+        loc_36k.region.len()
+    );
+    let gpd_2k = AntipodalGraspDetector::new(AntipodalConfig {
+        samples: 100,
+        ..AntipodalConfig::default()
+    })
+    .unwrap();
+    let mut g = c.benchmark_group("gpd_sizes_1thread");
+    g.sample_size(20);
+    g.bench_function("2k_100_samples", |b| {
+        b.iter(|| pool.install(|| black_box(gpd_2k.detect(&loc_2k, &intent).unwrap())))
+    });
+    g.bench_function("36k_estimate_normals", |b| {
+        b.iter(|| pool.install(|| black_box(det.detect(&loc_36k, &intent).unwrap())))
     });
     g.finish();
 }
