@@ -1047,16 +1047,8 @@ fn support_height(
     cam_to_world: &Isometry3<f32>,
 ) -> Option<f32> {
     let target = loc.target.as_ref()?;
-    let (mut lo, mut hi) = (
-        Vector2::repeat(f32::INFINITY),
-        Vector2::repeat(f32::NEG_INFINITY),
-    );
-    let mut min_z = f32::INFINITY;
-    for p in pts {
-        lo = lo.inf(&p.xy().coords);
-        hi = hi.sup(&p.xy().coords);
-        min_z = min_z.min(p.z);
-    }
+    let (lo, hi) = crate::placing::xy_bounds(pts.iter().map(|p| p.xy()));
+    let min_z = pts.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
     let margin = Vector2::repeat(0.03);
     let (lo, hi) = (lo - margin, hi + margin);
     let mut on_target = vec![false; loc.region.points.len()];

@@ -75,14 +75,9 @@ impl ItemShape {
         if points.is_empty() {
             return None;
         }
-        let (mut lo, mut hi) = (
-            Vector2::repeat(f32::INFINITY),
-            Vector2::repeat(f32::NEG_INFINITY),
-        );
+        let (lo, hi) = xy_bounds(points.iter().map(|p| p.xy()));
         let (mut min_z, mut top_z) = (f32::INFINITY, f32::NEG_INFINITY);
         for p in points {
-            lo = lo.inf(&p.xy().coords);
-            hi = hi.sup(&p.xy().coords);
             min_z = min_z.min(p.z);
             top_z = top_z.max(p.z);
         }
@@ -147,14 +142,7 @@ impl PlaceArea {
         }
         let xy: Vec<Point2<f32>> = points.iter().map(|p| p.xy()).collect();
         let outline = convex_hull(&xy);
-        let (mut lo, mut hi) = (
-            Vector2::repeat(f32::INFINITY),
-            Vector2::repeat(f32::NEG_INFINITY),
-        );
-        for p in &outline {
-            lo = lo.inf(&p.coords);
-            hi = hi.sup(&p.coords);
-        }
+        let (lo, hi) = xy_bounds(outline.iter().copied());
         let floor_z = points.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
         let size = hi - lo;
         let centre = if outline.len() >= 3 {
@@ -190,6 +178,19 @@ impl PlaceArea {
             len <= 1e-9 || (e.x * (c.y - a.y) - e.y * (c.x - a.x)) / len >= self.inset_m
         })
     }
+}
+
+/// Horizontal bounding box `(lo, hi)` of `points` (`(+∞, −∞)` when empty).
+pub(crate) fn xy_bounds(
+    points: impl IntoIterator<Item = Point2<f32>>,
+) -> (Vector2<f32>, Vector2<f32>) {
+    points.into_iter().fold(
+        (
+            Vector2::repeat(f32::INFINITY),
+            Vector2::repeat(f32::NEG_INFINITY),
+        ),
+        |(lo, hi), p| (lo.inf(&p.coords), hi.sup(&p.coords)),
+    )
 }
 
 /// Counter-clockwise convex hull (Andrew's monotone chain); collinear
