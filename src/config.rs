@@ -169,17 +169,29 @@ impl LocalizerConfig {
         };
         let element = StructuringElement::new(shape, self.kernel_size_px).map_err(Error::from)?;
         Ok(match self.strategy {
-            Strategy::Global => Box::new(GlobalLocalizer { range }),
-            Strategy::Mask => Box::new(MaskLocalizer { range }),
-            Strategy::Expansion => Box::new(ExpansionLocalizer { element, range }),
+            Strategy::Global => Box::new(GlobalLocalizer {
+                range,
+                with_colors: false,
+            }),
+            Strategy::Mask => Box::new(MaskLocalizer {
+                range,
+                with_colors: false,
+            }),
+            Strategy::Expansion => Box::new(ExpansionLocalizer {
+                element,
+                range,
+                with_colors: false,
+            }),
             Strategy::Box => Box::new(BoxLocalizer {
                 margin_m: self.box_margin_m,
                 range,
+                with_colors: false,
             }),
             Strategy::SceneContext => Box::new(SceneContextLocalizer {
                 element,
                 range,
                 context_radius_m: self.context_radius_m,
+                with_colors: false,
             }),
         })
     }

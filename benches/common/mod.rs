@@ -15,12 +15,36 @@ pub struct Scene {
     pub mask: Mask,
 }
 
-/// Loads the scene from `LANGGRASP_BENCH_SCENE`, or generates it.
+/// Loads the scene from `LANGGRASP_BENCH_SCENE`, or generates it, then
+/// puts the allocator in the state of a camera loop ([`settle_allocator`]).
 pub fn scene() -> Scene {
-    match std::env::var_os("LANGGRASP_BENCH_SCENE") {
+    let s = match std::env::var_os("LANGGRASP_BENCH_SCENE") {
         Some(dir) => load(Path::new(&dir)),
         None => generate(),
-    }
+    };
+    settle_allocator(&s.frame);
+    s
+}
+
+/// Frees one frame-sized (RGB) buffer, as every capture of a camera loop
+/// does, so that the benches time the allocator's steady state rather
+/// than whatever the set-up happened to leave.
+///
+/// Why: glibc's `malloc` serves a request of at least its mmap threshold
+/// (128 KiB at start) with a fresh `mmap`, page-faulted in on first touch
+/// and unmapped on `free`, until the first `free` of a larger mmapped
+/// block raises the threshold to that block's size (and the trim
+/// threshold to twice that). A localization's output channels are
+/// 100–400 KiB each: in a process that never freed a bigger block they are
+/// mmapped and faulted in on every call (about 3× the time, all in page
+/// faults), while in a real pipeline the 2.7 MB RGB frame freed by each
+/// capture has long raised the threshold and they come from the heap.
+/// Which state a bench sees otherwise depends on which benches ran before
+/// it; after this call it is always the pipeline's. (Other allocators
+/// ignore it; nothing is changed in the library.)
+pub fn settle_allocator(frame: &RgbdFrame) {
+    let bytes = 3 * frame.intrinsics.pixel_count();
+    drop(std::hint::black_box(vec![1u8; bytes]));
 }
 
 fn load(dir: &Path) -> Scene {

@@ -172,6 +172,46 @@ pub struct Deprojected {
     pub target: Option<Vec<u32>>,
 }
 
+/// Fills (or replaces) the colour channel of a cloud from the pixel index
+/// each point keeps and the frame's RGB image: what a localizer with
+/// `with_colors: true` (or a deprojection given the RGB image) would have
+/// written. One 3-byte gather per point.
+///
+/// # Errors
+/// [`PclError::InvalidCloud`] when the cloud has no pixel channel, the
+/// channel's length is not the point count, or an index lies outside the
+/// image (the cloud is left unchanged).
+pub fn fill_colors(cloud: &mut PointCloud, rgb: &RgbImage) -> Result<(), PclError> {
+    let Some(pixels) = cloud.pixels.as_ref() else {
+        return Err(PclError::InvalidCloud {
+            reason: "no pixel channel to take colours from".into(),
+        });
+    };
+    if pixels.len() != cloud.points.len() {
+        return Err(PclError::InvalidCloud {
+            reason: format!(
+                "{} pixel indices for {} points",
+                pixels.len(),
+                cloud.points.len()
+            ),
+        });
+    }
+    let (cols, _) = rgb.as_raw().as_chunks::<3>();
+    let colors = pixels
+        .iter()
+        .map(|&p| cols.get(p as usize).copied())
+        .collect::<Option<Vec<[u8; 3]>>>()
+        .ok_or_else(|| PclError::InvalidCloud {
+            reason: format!(
+                "a pixel index lies outside the {}x{} image",
+                rgb.width(),
+                rgb.height()
+            ),
+        })?;
+    cloud.colors = Some(colors);
+    Ok(())
+}
+
 /// Deprojects every valid pixel of the frame (row-major order).
 ///
 /// # Errors
@@ -350,11 +390,12 @@ pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: 
 ) -> Deprojected {
     let w = k.width as usize;
     let n_max = runs.count();
-    // `BLOCK` spare points for the block writes of the unfiltered path.
-    let points = Vec::with_capacity(if FILTER { n_max } else { n_max + BLOCK });
-    let pixels = Vec::with_capacity(n_max);
+    // `BLOCK` spare elements for the block writes of the unfiltered path.
+    let cap = if FILTER { n_max } else { n_max + BLOCK };
+    let points = Vec::with_capacity(cap);
+    let pixels = Vec::with_capacity(cap);
     let colors = rgb.map(|_| Vec::with_capacity(n_max));
-    let tgt = target.map(|_| Vec::with_capacity(n_max));
+    let tgt = target.map(|_| Vec::with_capacity(cap));
     let Some((dmin, dmax)) = range.raw_limits(depth.scale_m_per_unit()) else {
         return Deprojected {
             cloud: PointCloud {
@@ -580,20 +621,22 @@ fn spans_into<const COLOR: bool, const TARGET: bool, const FILTER: bool>(
     }
 }
 
-/// Points the unfiltered path may write past a stretch (and source pixels
-/// it may read past one): its point kernel works in blocks of `BLOCK`, so
-/// the point channel gets `BLOCK` elements of spare capacity beyond the
-/// largest possible output and the ray table `BLOCK` columns of padding.
+/// Elements the unfiltered path may write past a stretch (and source
+/// pixels it may read past one): its kernels work in blocks of `BLOCK`, so
+/// every channel gets `BLOCK` elements of spare capacity beyond the largest
+/// possible output and the ray table `BLOCK` columns of padding.
 const BLOCK: usize = 4;
 
 /// The unfiltered span loop: every span is cut into maximal stretches of
 /// accepted depth, found 64 pixels at a time from a validity bit mask, and
-/// each stretch is written with exact-size bulk stores: the points by
-/// [`write_points`] (whole blocks, past the stretch's end into spare
-/// capacity that the next stretch overwrites), the pixel indices as a
-/// counting range, the colours as one copy of the source row. The target
-/// indices of a stretch are its overlaps with the target mask's runs of
-/// the row: plain index ranges.
+/// each stretch is written with exact-size bulk stores into capacity
+/// reserved up front for the whole run mask: the points by
+/// [`write_points`], the pixel indices and the target indices as counting
+/// ranges by [`write_counting`] (both in whole blocks, past the stretch's
+/// end into spare capacity that the next stretch overwrites: no per-stretch
+/// capacity check or scalar tail), the colours as one copy of the source
+/// row. The target indices of a stretch are its overlaps with the target
+/// mask's runs of the row: plain index ranges.
 #[allow(clippy::too_many_arguments)]
 fn fast_spans<const COLOR: bool, const TARGET: bool>(
     out: &mut Sink,
@@ -614,11 +657,21 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
     } = out;
     let cap = runs.count() + BLOCK;
     points.reserve(cap);
-    let n0 = points.len();
+    pixels.reserve(cap);
+    let (n0, x0) = (points.len(), pixels.len());
     let pts = &mut points.spare_capacity_mut()[..cap];
+    let pxs = &mut pixels.spare_capacity_mut()[..cap];
+    let t0 = target.as_ref().map_or(0, Vec::len);
+    let tgs: &mut [MaybeUninit<u32>] = match target.as_mut() {
+        Some(t) if TARGET => {
+            t.reserve(cap);
+            &mut t.spare_capacity_mut()[..cap]
+        }
+        _ => &mut [],
+    };
     let cols: &[[u8; 3]] = if COLOR { raw.as_chunks::<3>().0 } else { &[] };
-    // Output cursor (relative to `n0`).
-    let mut n = 0usize;
+    // Output cursors (relative to `n0` / `t0`).
+    let (mut n, mut nt) = (0usize, 0usize);
     let mut mruns: Vec<[usize; 2]> = Vec::new();
     let mut stretches: Vec<[usize; 2]> = Vec::new();
     for (v, spans) in runs.rows() {
@@ -659,17 +712,15 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
         let mut o = n;
         for &[p0, p1] in &stretches {
             write_points(&mut pts[o..], data, rays, p0, p1, p0 - col0, ry, lim.scale);
+            write_counting(&mut pxs[o..], p0 as u32, p1 - p0);
             o += p1 - p0;
-        }
-        for &[p0, p1] in &stretches {
-            pixels.extend(p0 as u32..p1 as u32);
         }
         if COLOR && let Some(c) = colors.as_mut() {
             for &[p0, p1] in &stretches {
                 c.extend_from_slice(&cols[p0..p1]);
             }
         }
-        if TARGET && let Some(t) = target.as_mut() {
+        if TARGET {
             mruns.clear();
             let (lo, hi) = (row + first[0] as usize, row + last[1] as usize);
             for_each_run_in(tmask, lo, hi, |a, b| mruns.push([lo + a, lo + b]));
@@ -685,8 +736,9 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
                     if m0 >= p1 {
                         break;
                     }
-                    let (lo, hi) = (o + (m0.max(p0) - p0), o + (m1.min(p1) - p0));
-                    t.extend(lo as u32..hi as u32);
+                    let (lo, hi) = (m0.max(p0) - p0, m1.min(p1) - p0);
+                    write_counting(&mut tgs[nt..], (o + lo) as u32, hi - lo);
+                    nt += hi - lo;
                     if m1 > p1 {
                         break;
                     }
@@ -697,10 +749,53 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
         }
         n = o;
     }
-    // SAFETY: `write_points` initialised `n .. n + len` of the points' spare
-    // capacity for every stretch before the cursor passed it, so `0..n` of
-    // it is initialised (and `n ≤ runs.count() < cap`).
-    unsafe { points.set_len(n0 + n) };
+    // SAFETY: `write_points` and `write_counting` initialised `o .. o + len`
+    // of the points' and the pixels' spare capacity for every stretch
+    // before the cursor passed it, so `0..n` of both is initialised (and
+    // `n ≤ runs.count() < cap`); likewise `0..nt` of the target's (each
+    // target range lies inside one stretch, so `nt ≤ n`).
+    unsafe {
+        points.set_len(n0 + n);
+        pixels.set_len(x0 + n);
+    }
+    if TARGET && let Some(t) = target.as_mut() {
+        // SAFETY: as above.
+        unsafe { t.set_len(t0 + nt) };
+    }
+}
+
+/// Writes `start, start + 1, …, start + len − 1` to `dst[..len]`, in whole
+/// blocks of `BLOCK` (so up to `BLOCK − 1` elements past `len` too) when
+/// `dst` holds them, else element by element.
+#[inline(always)]
+fn write_counting(dst: &mut [MaybeUninit<u32>], start: u32, len: usize) {
+    let blocks = len.div_ceil(BLOCK);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if blocks * BLOCK <= dst.len() {
+            use std::arch::x86_64::{
+                __m128i, _mm_add_epi32, _mm_set1_epi32, _mm_setr_epi32, _mm_storeu_si128,
+            };
+            // SAFETY: SSE2 is enabled on every `x86_64` target (the
+            // intrinsics are `unsafe` only for their target-feature
+            // attribute); the `blocks` unaligned 16-byte stores lie inside
+            // `dst` (just checked; `MaybeUninit<u32>` has `u32`'s layout).
+            unsafe {
+                let mut x = _mm_add_epi32(_mm_set1_epi32(start as i32), _mm_setr_epi32(0, 1, 2, 3));
+                let step = _mm_set1_epi32(BLOCK as i32);
+                let mut p = dst.as_mut_ptr().cast::<__m128i>();
+                for _ in 0..blocks {
+                    _mm_storeu_si128(p, x);
+                    x = _mm_add_epi32(x, step);
+                    p = p.add(1);
+                }
+            }
+            return;
+        }
+    }
+    for (d, i) in dst[..len].iter_mut().zip(start..) {
+        d.write(i);
+    }
 }
 
 /// Hints the cache lines of `s` into the cache (a no-op off `x86_64`).

@@ -34,6 +34,7 @@ pub mod voxel;
 pub use cluster::euclidean_clusters;
 pub use deproject::{
     Deprojected, DepthRange, deproject_full, deproject_in_box, deproject_masked, deproject_runs,
+    fill_colors,
 };
 pub use error::PclError;
 pub use localize::{

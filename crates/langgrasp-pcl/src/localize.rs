@@ -14,13 +14,18 @@
 //! must close on those. An empty mask, or a mask with no valid depth, gives
 //! an `Ok` localization with an empty region (and an empty target); a mask
 //! or depth image of the wrong size is a [`langgrasp_core::Error::SizeMismatch`].
+//!
+//! The clouds always keep each point's source pixel index; colours are
+//! opt-in (`with_colors`, default off), since grasp detection never reads
+//! them: [`crate::fill_colors`] adds them afterwards from the pixel indices
+//! and the frame's RGB image, bit for bit what `with_colors: true` gives.
 
 use crate::deproject::{
     Deprojected, DepthRange, check_inputs, check_mask, deproject_in_box, deproject_spans,
 };
 use crate::error::PclError;
 use crate::morph::{KernelShape, RunMask, StructuringElement, dilate_runs_in, fast_bbox};
-use langgrasp_core::{Localization, Localizer, Mask, PointCloud, Result, RgbdFrame};
+use langgrasp_core::{Localization, Localizer, Mask, PointCloud, Result, RgbImage, RgbdFrame};
 use nalgebra::Vector3;
 
 fn check(frame: &RgbdFrame, mask: &Mask) -> Result<(), PclError> {
@@ -36,27 +41,59 @@ fn into_localization(d: Deprojected, context: Option<PointCloud>) -> Localizatio
     }
 }
 
+/// The frame's RGB image when colours are asked for.
+fn colors_of(frame: &RgbdFrame, with_colors: bool) -> Option<&RgbImage> {
+    with_colors.then_some(&frame.rgb)
+}
+
 fn deproject_frame(
     frame: &RgbdFrame,
     range: DepthRange,
     runs: &RunMask,
     mask: &Mask,
+    with_colors: bool,
 ) -> Deprojected {
     deproject_spans(
         &frame.depth,
         &frame.intrinsics,
-        Some(&frame.rgb),
+        colors_of(frame, with_colors),
         range,
         runs,
         Some(mask),
     )
 }
 
+/// `with_colors` builders (see the field of the same name).
+macro_rules! color_builder {
+    ($($t:ty),*) => {$(
+        impl $t {
+            /// Sets [`Self::with_colors`]: whether the clouds carry colours.
+            #[must_use]
+            pub fn with_colors(mut self, on: bool) -> Self {
+                self.with_colors = on;
+                self
+            }
+        }
+    )*};
+}
+color_builder!(
+    GlobalLocalizer,
+    MaskLocalizer,
+    ExpansionLocalizer,
+    BoxLocalizer,
+    SceneContextLocalizer
+);
+
 /// No localization: the region is every valid pixel of the frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GlobalLocalizer {
     /// Accepted depth range.
     pub range: DepthRange,
+    /// Whether the clouds carry per-point colours from the frame's RGB
+    /// image (default `false`: nothing downstream of localization reads
+    /// them, and they cost a 3-byte copy per point; the pixel indices the
+    /// clouds always keep recover them later with [`crate::fill_colors`]).
+    pub with_colors: bool,
 }
 
 impl Localizer for GlobalLocalizer {
@@ -68,7 +105,7 @@ impl Localizer for GlobalLocalizer {
         let k = &frame.intrinsics;
         let runs = RunMask::full(k.width, k.height);
         Ok(into_localization(
-            deproject_frame(frame, self.range, &runs, mask),
+            deproject_frame(frame, self.range, &runs, mask, self.with_colors),
             None,
         ))
     }
@@ -79,6 +116,11 @@ impl Localizer for GlobalLocalizer {
 pub struct MaskLocalizer {
     /// Accepted depth range.
     pub range: DepthRange,
+    /// Whether the clouds carry per-point colours from the frame's RGB
+    /// image (default `false`: nothing downstream of localization reads
+    /// them, and they cost a 3-byte copy per point; the pixel indices the
+    /// clouds always keep recover them later with [`crate::fill_colors`]).
+    pub with_colors: bool,
 }
 
 impl Localizer for MaskLocalizer {
@@ -89,7 +131,7 @@ impl Localizer for MaskLocalizer {
         check(frame, mask)?;
         let runs = RunMask::from_mask(mask);
         Ok(into_localization(
-            deproject_frame(frame, self.range, &runs, mask),
+            deproject_frame(frame, self.range, &runs, mask, self.with_colors),
             None,
         ))
     }
@@ -105,6 +147,11 @@ pub struct ExpansionLocalizer {
     pub element: StructuringElement,
     /// Accepted depth range.
     pub range: DepthRange,
+    /// Whether the clouds carry per-point colours from the frame's RGB
+    /// image (default `false`: nothing downstream of localization reads
+    /// them, and they cost a 3-byte copy per point; the pixel indices the
+    /// clouds always keep recover them later with [`crate::fill_colors`]).
+    pub with_colors: bool,
 }
 
 impl Default for ExpansionLocalizer {
@@ -112,6 +159,7 @@ impl Default for ExpansionLocalizer {
         ExpansionLocalizer {
             element: default_element(),
             range: DepthRange::default(),
+            with_colors: false,
         }
     }
 }
@@ -126,6 +174,7 @@ impl ExpansionLocalizer {
         ExpansionLocalizer {
             element,
             range: DepthRange::default(),
+            with_colors: false,
         }
     }
 }
@@ -136,13 +185,14 @@ fn expand(
     mask: &Mask,
     se: &StructuringElement,
     range: DepthRange,
+    with_colors: bool,
 ) -> Deprojected {
     let k = &frame.intrinsics;
     let runs = match fast_bbox(mask) {
         Some(bb) => dilate_runs_in(mask, bb, se),
         None => RunMask::empty(k.width, k.height),
     };
-    deproject_frame(frame, range, &runs, mask)
+    deproject_frame(frame, range, &runs, mask, with_colors)
 }
 
 impl Localizer for ExpansionLocalizer {
@@ -152,7 +202,7 @@ impl Localizer for ExpansionLocalizer {
     fn localize(&self, frame: &RgbdFrame, mask: &Mask) -> Result<Localization> {
         check(frame, mask)?;
         Ok(into_localization(
-            expand(frame, mask, &self.element, self.range),
+            expand(frame, mask, &self.element, self.range, self.with_colors),
             None,
         ))
     }
@@ -166,6 +216,11 @@ pub struct BoxLocalizer {
     pub margin_m: f32,
     /// Accepted depth range.
     pub range: DepthRange,
+    /// Whether the clouds carry per-point colours from the frame's RGB
+    /// image (default `false`: nothing downstream of localization reads
+    /// them, and they cost a 3-byte copy per point; the pixel indices the
+    /// clouds always keep recover them later with [`crate::fill_colors`]).
+    pub with_colors: bool,
 }
 
 impl Default for BoxLocalizer {
@@ -173,6 +228,7 @@ impl Default for BoxLocalizer {
         BoxLocalizer {
             margin_m: 0.02,
             range: DepthRange::default(),
+            with_colors: false,
         }
     }
 }
@@ -201,7 +257,7 @@ impl Localizer for BoxLocalizer {
         );
         let Some((lo, hi)) = mask_cloud.cloud.bounds() else {
             return Ok(into_localization(
-                Deprojected::default().with_channels(),
+                Deprojected::default().with_channels(self.with_colors),
                 None,
             ));
         };
@@ -209,7 +265,7 @@ impl Localizer for BoxLocalizer {
         let d = deproject_in_box(
             &frame.depth,
             k,
-            Some(&frame.rgb),
+            colors_of(frame, self.with_colors),
             self.range,
             lo - m,
             hi + m,
@@ -232,6 +288,11 @@ pub struct SceneContextLocalizer {
     pub context_radius_m: f32,
     /// Accepted depth range.
     pub range: DepthRange,
+    /// Whether the clouds carry per-point colours from the frame's RGB
+    /// image (default `false`: nothing downstream of localization reads
+    /// them, and they cost a 3-byte copy per point; the pixel indices the
+    /// clouds always keep recover them later with [`crate::fill_colors`]).
+    pub with_colors: bool,
 }
 
 impl Default for SceneContextLocalizer {
@@ -240,6 +301,7 @@ impl Default for SceneContextLocalizer {
             element: default_element(),
             context_radius_m: 0.10,
             range: DepthRange::default(),
+            with_colors: false,
         }
     }
 }
@@ -257,16 +319,16 @@ impl Localizer for SceneContextLocalizer {
             )
             .into());
         }
-        let region = expand(frame, mask, &self.element, self.range);
+        let region = expand(frame, mask, &self.element, self.range, self.with_colors);
         let Some((lo, hi)) = region.cloud.bounds() else {
-            let empty = Deprojected::default().with_channels().cloud;
+            let empty = Deprojected::default().with_channels(self.with_colors).cloud;
             return Ok(into_localization(region, Some(empty)));
         };
         let m = Vector3::repeat(self.context_radius_m);
         let ctx = deproject_in_box(
             &frame.depth,
             &frame.intrinsics,
-            Some(&frame.rgb),
+            colors_of(frame, self.with_colors),
             self.range,
             lo - m,
             hi + m,
@@ -277,10 +339,13 @@ impl Localizer for SceneContextLocalizer {
 }
 
 impl Deprojected {
-    /// An empty result with the channels every localizer fills (pixels and colours).
-    fn with_channels(mut self) -> Self {
+    /// An empty result with the channels every localizer fills (pixels,
+    /// and colours when asked for).
+    fn with_channels(mut self, with_colors: bool) -> Self {
         self.cloud.pixels.get_or_insert_with(Vec::new);
-        self.cloud.colors.get_or_insert_with(Vec::new);
+        if with_colors {
+            self.cloud.colors.get_or_insert_with(Vec::new);
+        }
         self
     }
 }

@@ -437,11 +437,15 @@ fn dilate_with<D: Dist>(mask: &Mask, bb: PixelBox, se: &StructuringElement) -> R
     let mask_row = |v: u32| &data[v as usize * wu + col0..v as usize * wu + col0 + bw];
 
     // Sweep 1 (bottom-up): distance to the nearest mask pixel at or below.
-    let mut dist = vec![D::MAX; rows * bw];
+    // Rows are `stride` apart, whole 64-cell chunks for the bit scan below;
+    // the padding cells stay at `MAX` (beyond any radius), so their bits
+    // are clear.
+    let stride = bw.next_multiple_of(64);
+    let mut dist = vec![D::MAX; rows * stride];
     let mut run = vec![D::MAX; bw];
     for v in (roi.v_min..roi.v_max).rev() {
         let i = (v - roi.v_min) as usize;
-        let drow = &mut dist[i * bw..(i + 1) * bw];
+        let drow = &mut dist[i * stride..i * stride + bw];
         if v >= bb.v_min && v < bb.v_max {
             for ((d, up), &m) in drow.iter_mut().zip(run.iter_mut()).zip(mask_row(v)) {
                 *up = if m != 0 { D::ZERO } else { up.inc() };
@@ -470,7 +474,7 @@ fn dilate_with<D: Dist>(mask: &Mask, bb: PixelBox, se: &StructuringElement) -> R
     run.fill(D::MAX);
     for v in roi.v_min..roi.v_max {
         let i = (v - roi.v_min) as usize;
-        let drow = &mut dist[i * bw..(i + 1) * bw];
+        let drow = &mut dist[i * stride..i * stride + bw];
         if v >= bb.v_min && v < bb.v_max {
             for ((d, up), &m) in drow.iter_mut().zip(run.iter_mut()).zip(mask_row(v)) {
                 *up = if m != 0 { D::ZERO } else { up.inc() };
@@ -482,10 +486,12 @@ fn dilate_with<D: Dist>(mask: &Mask, bb: PixelBox, se: &StructuringElement) -> R
                 *d = (*d).min(*up);
             }
         }
-        let drow = &*drow;
+        let padded = &dist[i * stride..(i + 1) * stride];
+        let drow = &padded[..bw];
         let row_begin = out.spans.len();
-        // The columns within reach (`d ≤ r`) as bits, 64 at a time.
-        let mut chunks = drow.chunks(64);
+        // The columns within reach (`d ≤ r`) as bits, 64 at a time (whole
+        // chunks of the padded row: no partial-chunk copy).
+        let mut chunks = padded.chunks_exact(64);
         let near = |_| chunks.next().map_or(0, |c| D::le_bits(c, rd));
         for_each_bit_run(bw, near, |s, e| {
             // Left reach: max over x' ∈ [s, min(e, s + r + 1)) of w(d(x')) − (x' − s).

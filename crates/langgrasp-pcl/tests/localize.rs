@@ -2,13 +2,14 @@
 
 use langgrasp_core::nalgebra::{Isometry3, Point3};
 use langgrasp_core::{
-    CameraIntrinsics, DepthImage, Error, Localization, Localizer, Mask, RgbImage, RgbdFrame,
+    CameraIntrinsics, DepthImage, Error, Localization, Localizer, Mask, PointCloud, RgbImage,
+    RgbdFrame,
 };
 use langgrasp_pcl::morph::RunMask;
 use langgrasp_pcl::{
     BoxLocalizer, DepthRange, ExpansionLocalizer, GlobalLocalizer, MaskLocalizer, PclError,
     SceneContextLocalizer, StructuringElement, deproject_full, deproject_masked, deproject_runs,
-    dilate_reference,
+    dilate_reference, fill_colors,
 };
 use std::collections::BTreeSet;
 
@@ -59,14 +60,14 @@ fn mask() -> Mask {
     Mask::from_fn(W, H, |u, v| (16..28).contains(&u) && (12..22).contains(&v))
 }
 
-/// Checks the per-point invariants every localizer must meet and returns
-/// the set of region pixels.
+/// Checks the per-point invariants every localizer must meet (colours, when
+/// the cloud has them, from the point's pixel) and returns the set of
+/// region pixels.
 fn check_region(frame: &RgbdFrame, mask: &Mask, loc: &Localization) -> BTreeSet<u32> {
     let k = &frame.intrinsics;
     let r = &loc.region;
     r.validate().unwrap();
     let px = r.pixels.as_ref().expect("pixel channel");
-    let colors = r.colors.as_ref().expect("colour channel");
     let raw = frame.rgb.as_raw();
     for (i, (p, &idx)) in r.points.iter().zip(px).enumerate() {
         let (u, v) = (idx % k.width, idx / k.width);
@@ -77,7 +78,9 @@ fn check_region(frame: &RgbdFrame, mask: &Mask, loc: &Localization) -> BTreeSet<
         let expect = k.deproject(u as f32, v as f32, z);
         assert!((p - expect).norm() < 1e-5, "point {i}: {p} vs {expect}");
         let c = 3 * idx as usize;
-        assert_eq!(colors[i], [raw[c], raw[c + 1], raw[c + 2]]);
+        if let Some(colors) = &r.colors {
+            assert_eq!(colors[i], [raw[c], raw[c + 1], raw[c + 2]]);
+        }
     }
     let set: BTreeSet<u32> = px.iter().copied().collect();
     assert_eq!(set.len(), px.len(), "no duplicate pixels");
@@ -201,6 +204,74 @@ fn scene_context_keeps_the_neighbours_for_collisions() {
     assert!(l2.context.unwrap().len() < ctx.len());
 }
 
+/// Colours are opt-in: off by default (pixels kept), and `with_colors`
+/// gives exactly what `fill_colors` recovers from the pixel indices, for
+/// the region and the context, on every localizer.
+#[test]
+fn colours_are_opt_in_and_recoverable_from_pixels() {
+    let f = frame();
+    let m = mask();
+    let plain = all_localizers();
+    let coloured: Vec<Box<dyn Localizer>> = vec![
+        Box::new(GlobalLocalizer::default().with_colors(true)),
+        Box::new(MaskLocalizer::default().with_colors(true)),
+        Box::new(ExpansionLocalizer::default().with_colors(true)),
+        Box::new(BoxLocalizer::default().with_colors(true)),
+        Box::new(SceneContextLocalizer::default().with_colors(true)),
+    ];
+    for (p, c) in plain.iter().zip(&coloured) {
+        let lp = p.localize(&f, &m).unwrap();
+        let lc = c.localize(&f, &m).unwrap();
+        assert!(lp.region.colors.is_none(), "{}", p.name());
+        assert!(lp.region.pixels.is_some(), "{}", p.name());
+        let colors = lc.region.colors.as_ref().expect("colours asked for");
+        assert_eq!(colors.len(), lc.region.len(), "{}", c.name());
+        check_region(&f, &m, &lc);
+        assert_eq!(lc.target, lp.target, "{}", c.name());
+        let mut filled = lp.region.clone();
+        fill_colors(&mut filled, &f.rgb).unwrap();
+        assert_eq!(filled, lc.region, "{}", c.name());
+        if let (Some(cp), Some(cc)) = (&lp.context, &lc.context) {
+            assert!(cp.colors.is_none());
+            let mut filled = cp.clone();
+            fill_colors(&mut filled, &f.rgb).unwrap();
+            assert_eq!(&filled, cc, "{} context", c.name());
+        }
+        // The empty results keep the same channels.
+        let empty = c.localize(&f, &Mask::new(W, H)).unwrap();
+        if c.name() != "global" {
+            assert_eq!(empty.region.colors, Some(vec![]), "{}", c.name());
+        }
+    }
+}
+
+#[test]
+fn fill_colors_rejects_clouds_it_cannot_colour() {
+    let f = frame();
+    let mut bare = PointCloud::from_points(vec![Point3::new(0.0, 0.0, 1.0)]);
+    let e = fill_colors(&mut bare, &f.rgb).unwrap_err();
+    assert!(matches!(e, PclError::InvalidCloud { .. }), "{e}");
+    let mut short = bare.clone();
+    short.pixels = Some(vec![]);
+    assert!(matches!(
+        fill_colors(&mut short, &f.rgb),
+        Err(PclError::InvalidCloud { .. })
+    ));
+    let mut outside = bare.clone();
+    outside.pixels = Some(vec![W * H]);
+    assert!(matches!(
+        fill_colors(&mut outside, &f.rgb),
+        Err(PclError::InvalidCloud { .. })
+    ));
+    assert!(outside.colors.is_none(), "left unchanged on error");
+    let mut last = bare;
+    last.pixels = Some(vec![W * H - 1]);
+    fill_colors(&mut last, &f.rgb).unwrap();
+    let raw = f.rgb.as_raw();
+    let c = 3 * (W * H - 1) as usize;
+    assert_eq!(last.colors, Some(vec![[raw[c], raw[c + 1], raw[c + 2]]]));
+}
+
 fn all_localizers() -> Vec<Box<dyn Localizer>> {
     vec![
         Box::new(GlobalLocalizer::default()),
@@ -301,6 +372,7 @@ fn depth_range_limits() {
     assert!(all.points.iter().any(|p| p.z > 4.0));
     let loc = GlobalLocalizer {
         range: DepthRange::new(0.1, 2.0).unwrap(),
+        ..Default::default()
     }
     .localize(&f, &mask())
     .unwrap();
