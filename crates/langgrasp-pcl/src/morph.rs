@@ -726,8 +726,9 @@ mod simd {
 /// The tight bounding box of a mask in straight streaming passes: the
 /// first and last rows holding a pixel by OR-reducing rows from the top and
 /// from the bottom (vectorised, stopping at the first hit), then the first
-/// and last columns from the column-wise OR of the rows in between (one
-/// vectorised load-OR per 16 bytes into a row-sized accumulator).
+/// and last columns by scanning each row in between only outside the
+/// columns already known to be inside (the same OR-reduction, a word scan
+/// only where it hits): every byte of the mask is read at most once.
 pub fn fast_bbox(mask: &Mask) -> Option<PixelBox> {
     let w = mask.width() as usize;
     if w == 0 {
@@ -736,18 +737,26 @@ pub fn fast_bbox(mask: &Mask) -> Option<PixelBox> {
     let data = mask.data();
     let v_min = data.chunks_exact(w).position(any_set)?;
     let v_max = data.chunks_exact(w).rposition(any_set)? + 1;
-    let mut acc = vec![0u8; w];
-    for row in data[v_min * w..v_max * w].chunks_exact(w) {
-        for (a, &b) in acc.iter_mut().zip(row) {
-            *a |= b;
+    let mut rows = data[v_min * w..v_max * w].chunks_exact(w);
+    let top = rows.next()?;
+    let (mut lo, mut hi) = (first_set(top)?, last_set(top)? + 1);
+    for row in rows {
+        let (left, right) = (&row[..lo], &row[hi..]);
+        if any_set(left)
+            && let Some(u) = first_set(left)
+        {
+            lo = u;
+        }
+        if any_set(right)
+            && let Some(u) = last_set(right)
+        {
+            hi += u + 1;
         }
     }
-    let u_min = first_set(&acc)?;
-    let u_max = last_set(&acc)? + 1;
     Some(PixelBox {
-        u_min: u_min as u32,
+        u_min: lo as u32,
         v_min: v_min as u32,
-        u_max: u_max as u32,
+        u_max: hi as u32,
         v_max: v_max as u32,
     })
 }
