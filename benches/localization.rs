@@ -5,11 +5,20 @@
 //! is set, else from a generated 1280×720 table scene with a target mask of
 //! about 3 % of the image. Public API of langgrasp-core / langgrasp-pcl only.
 //!
-//! `expansion_ellipse_15` is the `ExpansionLocalizer` end to end (region
-//! with positions, pixel indices and colours, plus the target indices);
-//! `expansion_ellipse_15_xyz` the same dilation and deprojection with the
-//! outputs of the peers' Python paths (positions; the pixel index is always
-//! kept).
+//! `expansion_ellipse_15` is the `ExpansionLocalizer` end to end with its
+//! default settings (region with positions and pixel indices, plus the
+//! target indices; colours are opt-in); `expansion_ellipse_15_rgb` the same
+//! with `with_colors(true)`; `expansion_ellipse_15_xyz` the same dilation
+//! and deprojection with the outputs of the peers' Python paths (positions;
+//! the pixel index is always kept).
+//!
+//! Before timing, `common::scene` frees one frame-sized buffer, as each
+//! capture of a camera loop does: with glibc this moves the allocator's
+//! mmap threshold above the outputs' size, so they come from the heap as
+//! in the pipeline instead of from fresh, page-faulting mappings (see
+//! `common::settle_allocator`). Without it, the figures depend on which
+//! benches ran first: run alone, `expansion_ellipse_15` was ~3× slower,
+//! all in page faults.
 
 #![allow(missing_docs)] // criterion_group! generates undocumented items.
 
@@ -53,6 +62,10 @@ fn localization(c: &mut Criterion) {
     eprintln!("expansion_ellipse_15: {n} points");
     g.bench_function("expansion_ellipse_15", |b| {
         b.iter(|| expansion.localize(black_box(&s.frame), black_box(&s.mask)))
+    });
+    let coloured = ExpansionLocalizer::default().with_colors(true);
+    g.bench_function("expansion_ellipse_15_rgb", |b| {
+        b.iter(|| coloured.localize(black_box(&s.frame), black_box(&s.mask)))
     });
     // The same kernel with the peers' outputs (positions, plus the pixel
     // index every deprojection keeps): no colours, no target indices.
