@@ -7,9 +7,10 @@
 //!   and elliptical structuring elements, exact, `O(1)` per pixel in the
 //!   kernel size, restricted to the mask's grown bounding box;
 //! - [`deproject`]: pinhole deprojection, full frame or straight from the
-//!   dilation's runs (the fused kernel);
+//!   dilation's runs (the fused kernel); [`fill_colors`] adds colours to a
+//!   cloud afterwards from its pixel indices;
 //! - [`localize`]: the `Localizer`s (global, mask, expansion, box, scene
-//!   context);
+//!   context; colours opt-in with `with_colors`);
 //! - [`normals`]: PCA normals from k-nearest or radius neighbourhoods
 //!   (exact uniform-grid search, kiddo kd-tree for thinly spread clouds),
 //!   oriented toward the camera;
