@@ -140,6 +140,16 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+/// Fewest other-part points between the fingers, beyond a part's deepest
+/// seen point, that stop the fingertips there (step 4).
+const PART_BEYOND_POINTS: usize = 3;
+/// Cosine of the largest angle between a sample's normal and `up` for the
+/// top-down family (60°).
+const TOP_DOWN_COS: f32 = 0.5;
+/// A non-target point this far from every target point belongs to another
+/// part (nearer, it is the part's own edge mislabelled by the mask), metres.
+const PART_GAP_M: f32 = 0.004;
+
 /// Weights of the score terms (they need not sum to 1; the score is
 /// divided by their sum).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -199,6 +209,11 @@ pub struct AntipodalConfig {
     /// normal (the sample is one contact), approaching from above (tilted
     /// by `tilts_deg` about the closing axis) and along the camera ray.
     pub antipodal_pairs: bool,
+    /// Also approach straight down at samples on the upper side of an item
+    /// (normal within 60° of `up`, not snapped to it), closing level across
+    /// the local principal axis: the grasp of a pen or a handle lying on
+    /// the table, whose side normals point away from `up`.
+    pub top_down_family: bool,
     /// Friction coefficient μ of the friction cone (half-angle `atan μ`).
     pub friction_coef: f32,
     /// Collision clearance around every gripper box, metres.
@@ -225,6 +240,15 @@ pub struct AntipodalConfig {
     pub min_depth_m: f32,
     /// Least share of the points between the fingers on the target.
     pub min_target_fraction: f32,
+    /// With a part asked for: when other region points (the rest of the
+    /// object) lie between the fingers beyond the part's deepest seen point,
+    /// the fingertips stop `part_overrun_m` past that point (the pads would
+    /// meet the other part first), metres; the grasp then needs only
+    /// `min_part_depth_m` of depth.
+    pub part_overrun_m: f32,
+    /// Least depth past the first contact of a grasp stopped at the end of
+    /// its part, metres.
+    pub min_part_depth_m: f32,
     /// Width of the contact band at each jaw for the antipodal test, metres.
     pub contact_band_m: f32,
     /// Margin inside the friction cone: a contact normal within
@@ -280,6 +304,7 @@ impl Default for AntipodalConfig {
             tilts_deg: vec![0.0, 30.0, -30.0],
             camera_side_tilts: true,
             antipodal_pairs: true,
+            top_down_family: true,
             friction_coef: 0.4,
             clearance_m: 0.0015,
             width_margin_m: 0.007,
@@ -291,6 +316,8 @@ impl Default for AntipodalConfig {
             min_points: 8,
             min_depth_m: 0.01,
             min_target_fraction: 0.5,
+            part_overrun_m: 0.001,
+            min_part_depth_m: 0.005,
             contact_band_m: 0.006,
             friction_margin_deg: 5.0,
             friction_falloff_deg: 15.0,
@@ -354,6 +381,8 @@ impl AntipodalConfig {
         nonneg("min_depth_m", self.min_depth_m)?;
         nonneg("support_clearance_m", self.support_clearance_m)?;
         nonneg("min_support_depth_m", self.min_support_depth_m)?;
+        nonneg("part_overrun_m", self.part_overrun_m)?;
+        nonneg("min_part_depth_m", self.min_part_depth_m)?;
         let (b0, b1) = self.support_band_m;
         if !(b0.is_finite() && b1.is_finite() && b0 >= 0.0 && b0 <= b1) {
             return Err(GraspError::config(
@@ -571,6 +600,10 @@ struct Prepared {
     tree: Tree,
     /// What the camera saw to be free.
     free: Option<FreeSpace>,
+    /// With a part asked for, per work point: a non-target point farther
+    /// than [`PART_GAP_M`] from every target point (the rest of the object,
+    /// not the part's own mislabelled rim); empty otherwise.
+    other_part: Vec<bool>,
 }
 
 /// A neighbour in a family's frame: along the closing axis, and along its
@@ -705,6 +738,27 @@ impl Prepared {
                 cfg.voxel_m,
             )
         };
+        // a part of an object that has others (a one-part object's "part"
+        // is the whole object; an object outside the catalogue is trusted)
+        let proper_part = intent.part.is_some()
+            && langgrasp_core::catalog::object(&intent.object).is_none_or(|o| o.parts.len() > 1);
+        let other_part = if proper_part {
+            let ttree = build_tree(&work.points[..n_target]);
+            let gap2 = PART_GAP_M * PART_GAP_M;
+            work.points
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    i >= n_target
+                        && ttree
+                            .nearest_one::<SquaredEuclidean>(&[p.x, p.y, p.z])
+                            .distance
+                            > gap2
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         Ok(Some(Prepared {
             work: work.points,
             normals,
@@ -714,6 +768,7 @@ impl Prepared {
             support,
             tree,
             free,
+            other_part,
         }))
     }
 
@@ -901,6 +956,16 @@ impl Prepared {
                 families.push((x, z0, zs, None));
             }
         }
+        if cfg.top_down_family
+            && nu < snap.cos()
+            && nu >= TOP_DOWN_COS
+            && let Some(ah) = (axis - s.intent.up * axis.dot(&s.intent.up)).try_normalize(0.3)
+        {
+            // the upper side of a low, long item (a pen, a handle lying on
+            // the table): straight down, closing level across its axis
+            let x = s.intent.up.cross(&ah);
+            families.push((x, -s.intent.up, vec![-s.intent.up], None));
+        }
         let up_lim = cfg.max_approach_up_deg.to_radians().sin();
         let cam_lim = cfg.max_camera_angle_deg.to_radians().cos();
         // nothing at or beyond the fingertips of a hand whose palm is in
@@ -1000,6 +1065,8 @@ impl Prepared {
         let mut w = g.max_opening_m;
         let mut b = 0.0f32;
         let mut capped = false;
+        let mut part_capped = false;
+        let part_mode = !self.other_part.is_empty();
         let fw = g.finger_width_m * 0.5;
         let y = z.cross(&x);
         let (hp, xn, yn, zn) = match &self.support {
@@ -1011,7 +1078,12 @@ impl Prepared {
             ),
             None => (0.0, 0.0, 0.0, 0.0),
         };
-        for iter in 0..3 {
+        // a hand opened wide may meet a neighbour (or, tilted, the support)
+        // before it reaches a thin item: once, start again pre-shaped to the
+        // target seen under the pads
+        let mut restarted = false;
+        let mut iter = 0;
+        while iter < 3 {
             // deepest collision-free palm position
             let half = w * 0.5;
             // (branch-free: the loops below vectorise)
@@ -1041,6 +1113,40 @@ impl Prepared {
             if !b.is_finite() {
                 return None;
             }
+            // a part asked for, and the rest of the object goes on between
+            // the fingers beyond the part's deepest seen point: the pads
+            // would meet that other part first, so the fingertips stop there
+            part_capped = false;
+            if part_mode {
+                let gap = half - m;
+                let under_pads = |q: &SlabPoint| {
+                    q.idx < n_work && (q.x - c).abs() < gap && q.y.abs() <= fw && q.z <= b + l
+                };
+                let zt = slab
+                    .iter()
+                    .filter(|q| under_pads(q) && (q.idx as usize) < self.n_target && q.z > b + m)
+                    .fold(f32::NEG_INFINITY, |a, q| a.max(q.z));
+                if zt.is_finite() {
+                    let stop = zt + cfg.part_overrun_m;
+                    let beyond = slab
+                        .iter()
+                        .filter(|q| {
+                            under_pads(q)
+                                && q.z > stop
+                                && self
+                                    .other_part
+                                    .get(q.idx as usize)
+                                    .copied()
+                                    .unwrap_or(false)
+                        })
+                        .count();
+                    if beyond >= PART_BEYOND_POINTS && stop - l < b {
+                        b = stop - l;
+                        part_capped = true;
+                        capped = false;
+                    }
+                }
+            }
             // content extent
             let mut lo = f32::INFINITY;
             let mut hi = f32::NEG_INFINITY;
@@ -1051,6 +1157,24 @@ impl Prepared {
                     & (q.z <= b + l);
                 lo = lo.min(if inside { q.x } else { f32::INFINITY });
                 hi = hi.max(if inside { q.x } else { f32::NEG_INFINITY });
+            }
+            if !lo.is_finite() && iter == 0 && !restarted {
+                restarted = true;
+                let (mut tlo, mut thi) = (f32::INFINITY, f32::NEG_INFINITY);
+                for q in slab {
+                    let under = ((q.idx as usize) < self.n_target)
+                        & (q.y.abs() <= fw)
+                        & ((q.x - c).abs() < half - m)
+                        & (q.z <= l);
+                    tlo = tlo.min(if under { q.x } else { f32::INFINITY });
+                    thi = thi.max(if under { q.x } else { f32::NEG_INFINITY });
+                }
+                let w0 = (thi - tlo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
+                if tlo.is_finite() && w0 < w - 1e-3 {
+                    c = 0.5 * (tlo + thi);
+                    w = w0;
+                    continue;
+                }
             }
             if !lo.is_finite() {
                 return None;
@@ -1066,6 +1190,7 @@ impl Prepared {
             let nw = (hi - lo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
             c = (lo + hi) * 0.5;
             w = nw;
+            iter += 1;
         }
         // final content at (c, w, b)
         let half = w * 0.5;
@@ -1111,6 +1236,8 @@ impl Prepared {
         let depth = tip - zmin;
         let need = if capped {
             cfg.min_support_depth_m
+        } else if part_capped {
+            cfg.min_part_depth_m
         } else {
             cfg.min_depth_m
         };

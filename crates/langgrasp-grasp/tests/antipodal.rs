@@ -511,3 +511,85 @@ fn thin_item_on_a_noisy_table_is_grasped_above_the_table() {
         grasps.len()
     );
 }
+
+/// A wall 8 mm thick, 10 cm long and 6 cm tall standing on a table (the
+/// side of a tray), its top 1 cm band a part of its own ("rim"). Asked for
+/// the rim, the fingertips stop at the band's bottom: deeper, the pads
+/// would meet the body first. Asked for the whole wall, they go deeper.
+#[test]
+fn a_part_grasp_stops_where_the_part_ends() {
+    let wall = box_surface(
+        Point3::new(0.0, 0.0, 0.03),
+        [Vector3::x(), Vector3::y(), Vector3::z()],
+        [0.05, 0.004, 0.03],
+        0.002,
+    );
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
+    let band_bottom = 0.05;
+    let target: Vec<u32> = (0..wall.len() as u32)
+        .filter(|&i| wall.points[i as usize].z >= band_bottom)
+        .collect();
+    let ctx = merge(&[&wall, &table]);
+    let mut loc = Localization {
+        region: wall.clone(),
+        context: Some(ctx.clone()),
+        target: Some(target),
+    };
+    // "tray" is not in the catalogue: its parts are taken as asked
+    let mut it = intent("tray");
+    it.part = Some("rim".into());
+    let d = detector();
+    let grasps = d.detect(&loc, &it).unwrap();
+    assert!(!grasps.is_empty(), "no grasp on the rim");
+    assert_collision_free(&grasps, &ctx);
+    let tip = |g: &langgrasp_core::Grasp| g.pose * Point3::new(0.0, 0.0, g.depth_m);
+    // (the cap is along the approach: the fingertips' centre of a hand
+    // tilted 30° may sit a few millimetres below the band's bottom edge)
+    for (i, g) in grasps.iter().enumerate() {
+        assert!(
+            tip(g).z >= band_bottom - 0.005,
+            "grasp {i}: fingertips at z = {:.4}, below the rim: {g:?}",
+            tip(g).z
+        );
+    }
+    loc.target = None;
+    it.part = None;
+    let whole = d.detect(&loc, &it).unwrap();
+    assert!(
+        whole.iter().any(|g| tip(g).z < band_bottom - 0.01),
+        "no grasp of the whole wall reaches below the band"
+    );
+}
+
+/// A pen lying 3.5 cm beside a taller box: a hand opened wide would hit
+/// the box before its fingertips reach the pen, and the pen's side
+/// normals point away from `up`. The hand is pre-shaped to the pen and
+/// approaches straight down.
+#[test]
+fn a_thin_item_beside_a_neighbour_is_grasped_from_above() {
+    let dir = Vector3::x();
+    let c = Point3::new(0.0, 0.0, 0.006);
+    let pen = cylinder_surface(c, dir, 0.006, 0.14, 0.0015);
+    let neighbour = box_surface(
+        Point3::new(0.0, 0.035 + 0.02, 0.03),
+        [Vector3::x(), Vector3::y(), Vector3::z()],
+        [0.06, 0.02, 0.03],
+        0.003,
+    );
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.003);
+    let region = pen.clone();
+    let ctx = merge(&[&pen, &neighbour, &table]);
+    let loc = Localization {
+        region,
+        context: Some(ctx.clone()),
+        target: Some((0..pen.len() as u32).collect()),
+    };
+    let grasps = detector().detect(&loc, &intent("pen")).unwrap();
+    assert!(!grasps.is_empty(), "no grasp on the pen");
+    assert_collision_free(&grasps, &ctx);
+    let gripper = Gripper::default();
+    let g = &grasps[0];
+    assert!(between_fingers(g, &gripper, &pen.points).len() >= 5);
+    assert!(g.width_m < gripper.max_opening_m - 0.01, "{g:?}");
+    assert!(g.closing_axis().dot(&dir).abs() < 0.5, "{g:?}");
+}
