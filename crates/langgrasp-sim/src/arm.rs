@@ -130,6 +130,38 @@ impl SimArm {
         let model = s.models[k].clone();
         let oig = grasp.pose.inverse() * s.scene.objects[k].pose;
         let shape: &dyn parry3d::shape::Shape = &*model.compound;
+        // what lies in a container lifted with it rises with it
+        let contents: Vec<(usize, Isometry3<f32>)> = if model.info().accepts_items {
+            let host = geo
+                .bodies
+                .iter()
+                .find(|b| matches!(b.kind, BodyKind::Object(h) if h == k));
+            (0..s.models.len())
+                .filter(|&j| j != k && s.status[j] == ObjectStatus::InScene)
+                .filter(|&j| {
+                    let (lo, hi) = s.models[j].aabb_m(&s.scene.objects[j].pose);
+                    host.is_some_and(|b| inside(b, &nalgebra::center(&lo, &hi)))
+                })
+                .map(|j| (j, grasp.pose.inverse() * s.scene.objects[j].pose))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let geo = if contents.is_empty() {
+            geo
+        } else {
+            for (j, _) in &contents {
+                s.status[*j] = ObjectStatus::Carried;
+            }
+            s.touch();
+            s.geometry()
+        };
+        let restore = |s: &mut WorldState| {
+            for (j, _) in &contents {
+                s.status[*j] = ObjectStatus::InScene;
+            }
+            s.touch();
+        };
         for step in 1..=4 {
             let g = Isometry3::from_parts(
                 Translation3::from(
@@ -139,6 +171,7 @@ impl SimArm {
             );
             let obj = convert::pose(&(g * oig));
             if let Some(i) = first_intersection(&geo, &obj, shape, Some(k)) {
+                restore(s);
                 return Err(failed(
                     "grasp",
                     ArmFailure::Collision {
@@ -147,6 +180,7 @@ impl SimArm {
                 ));
             }
             if let Some(with) = gripper_hits(&geo, &gripper, &g, grasp.width_m, grasp.depth_m, k) {
+                restore(s);
                 return Err(failed("grasp", ArmFailure::Collision { with }));
             }
         }
@@ -156,6 +190,9 @@ impl SimArm {
         );
         let part = j.part.clone().unwrap_or_default();
         s.scene.objects[k].pose = lifted * oig;
+        for (j, rel) in &contents {
+            s.scene.objects[*j].pose = lifted * rel;
+        }
         s.status[k] = ObjectStatus::Held;
         s.held = Some(HeldObject {
             instance: k,
@@ -164,6 +201,7 @@ impl SimArm {
             gripper_pose: lifted,
             object_in_gripper: oig,
             depth_m: grasp.depth_m,
+            contents: contents.clone(),
         });
         s.events.push(WorldEvent::Grasped {
             instance: k,
@@ -206,6 +244,9 @@ impl SimArm {
             ));
         }
         s.scene.objects[k].pose = obj;
+        for (j, rel) in &held.contents {
+            s.scene.objects[*j].pose = pose * rel;
+        }
         if let Some(h) = &mut s.held {
             h.gripper_pose = *pose;
         }
@@ -259,6 +300,12 @@ impl SimArm {
             inside: container.clone(),
             pose,
         };
+        // the contents settle with their container
+        let moved = pose * s.scene.objects[k].pose.inverse();
+        for (j, _) in &held.contents {
+            s.scene.objects[*j].pose = moved * s.scene.objects[*j].pose;
+            s.status[*j] = ObjectStatus::InScene;
+        }
         s.scene.objects[k].pose = pose;
         s.status[k] = ObjectStatus::InScene;
         s.held = None;
@@ -304,6 +351,9 @@ impl SimArm {
             pose: obj,
         };
         s.status[k] = ObjectStatus::WithUser;
+        for (j, _) in &held.contents {
+            s.status[*j] = ObjectStatus::WithUser;
+        }
         s.held = None;
         s.events.push(WorldEvent::HandedOver(record));
         s.touch();

@@ -24,6 +24,9 @@ pub enum ObjectStatus {
     Held,
     /// Handed over: with the user, out of the scene.
     WithUser,
+    /// Inside the held item (an apple in a basket lifted by its handle):
+    /// it moves with it, and is out of the collision geometry meanwhile.
+    Carried,
 }
 
 /// One item and its current state.
@@ -54,6 +57,10 @@ pub struct HeldObject {
     pub object_in_gripper: Isometry3<f32>,
     /// Finger depth of the grasp.
     pub depth_m: f32,
+    /// Items inside the held one that move with it ([`ObjectStatus::Carried`]):
+    /// instance and model frame in the gripper frame.
+    #[serde(default)]
+    pub contents: Vec<(usize, Isometry3<f32>)>,
 }
 
 /// Where a placed (or dropped) item came to rest.
@@ -239,7 +246,10 @@ impl WorldState {
                     part: (*p).to_string(),
                 });
             }
-            if self.status[k] == ObjectStatus::WithUser {
+            if matches!(
+                self.status[k],
+                ObjectStatus::WithUser | ObjectStatus::Carried
+            ) {
                 continue;
             }
             let pose = convert::pose(&o.pose);
@@ -441,6 +451,11 @@ impl SimWorld {
         while x <= x1 - margin && n < 1000 {
             let mut y = -ymax + margin;
             while y <= ymax - margin {
+                // the table, not the cabinet standing on it
+                if in_cabinet(s.scene.kind, x, y, margin) {
+                    y += step;
+                    continue;
+                }
                 let clear = boxes
                     .iter()
                     .map(|(lo, hi)| {
@@ -486,6 +501,17 @@ impl SimWorld {
             containers,
         }
     }
+}
+
+/// Whether `(x, y)` lies on the cabinet's footprint (grown by `margin_m`)
+/// in a cabinet scene.
+fn in_cabinet(kind: SceneKind, x: f32, y: f32, margin_m: f32) -> bool {
+    let (x0, x1) = scene::CABINET_X_M;
+    let (w, t) = (scene::CABINET_HALF_WIDTH_M, scene::BOARD_M);
+    kind == SceneKind::Cabinet
+        && x >= x0 - t - margin_m
+        && x <= x1 + t + margin_m
+        && y.abs() <= w + t + margin_m
 }
 
 // ---------------------------------------------------------- settling
