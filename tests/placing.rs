@@ -3,7 +3,7 @@
 
 use langgrasp::config::Config;
 use langgrasp::session::SimSession;
-use langgrasp::sim::{SceneSpec, WorldEvent};
+use langgrasp::sim::{ObjectStatus, SceneSpec, WorldEvent};
 use langgrasp_core::{Plan, SceneKind};
 
 /// Two items put one after the other on the same container. The second
@@ -77,4 +77,129 @@ fn a_second_item_on_a_plate_goes_beside_the_first() {
 #[test]
 fn items_in_a_basket_avoid_its_handle() {
     two_into("basket", "orange", "apple", 0..6);
+}
+
+/// The statuses and last place of each item after `plan` on `spec`, or
+/// `None` when the scene cannot be laid out.
+fn run(
+    spec: &SceneSpec,
+    plan: &Plan,
+) -> Option<(langgrasp_core::pipeline::ExecutionReport, SimSession)> {
+    let session = SimSession::new(&Config::default(), spec, SimSession::offline_parser()).ok()?;
+    let report = session.execute(plan).unwrap();
+    Some((report, session))
+}
+
+/// An apple put into a basket on a cabinet shelf, then the basket handed
+/// over by its handle: the apple rises with the basket (it used to be an
+/// obstacle to its own container's lift, in every trial), the basket is
+/// held out clear of the shelves as far as the camera saw them (the
+/// handover pose used to put it under the shelf above), and the user gets
+/// both. (A handover can still meet a side wall the camera did not see:
+/// those trials are counted, not failed.)
+#[test]
+fn a_basket_is_handed_over_from_the_cabinet_with_what_is_in_it() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"the apple in the basket, then the basket to me","steps":[
+        {"step":1,"action":"grasp","target":{"object":"apple"}},
+        {"step":2,"action":"place","target":{"object":"apple"},"destination":{"object":"basket"}},
+        {"step":3,"action":"grasp","target":{"object":"basket","part":"handle"}},
+        {"step":4,"action":"handover","target":{"object":"basket"},"destination":{"place":"user"}}]}"#,
+    )
+    .unwrap();
+    let (mut lifted, mut handed) = (0, 0);
+    for seed in 40..48 {
+        let spec = SceneSpec::with_objects(
+            SceneKind::Cabinet,
+            seed,
+            ["mug", "vase", "basket", "apple", "screwdriver", "tape"],
+        );
+        let Some((report, session)) = run(&spec, &plan) else {
+            continue;
+        };
+        if report.steps[1].result().is_none() {
+            continue; // the apple's grasp or place: not what this test is about
+        }
+        if let Some(f) = report.steps[2].failure() {
+            assert!(
+                !f.to_string().contains("apple"),
+                "seed {seed}: lifting the basket hit the apple in it: {f}"
+            );
+            continue;
+        }
+        lifted += 1;
+        if let Some(f) = report.steps[3].failure() {
+            assert!(
+                !f.to_string().contains("shelf") && !f.to_string().contains("apple"),
+                "seed {seed}: handover failed: {f}"
+            );
+            continue;
+        }
+        let with_user: Vec<String> = session
+            .world
+            .objects()
+            .into_iter()
+            .filter(|o| o.status == ObjectStatus::WithUser)
+            .map(|o| o.name)
+            .collect();
+        assert!(
+            with_user.contains(&"basket".to_string()) && with_user.contains(&"apple".to_string()),
+            "seed {seed}: the user holds {with_user:?}"
+        );
+        handed += 1;
+    }
+    assert!(
+        lifted >= 3 && handed * 3 >= lifted * 2,
+        "{handed} of {lifted} lifted baskets handed over"
+    );
+}
+
+/// Two items taken out of a cabinet and put on the table, whose spot the
+/// camera does not see: the second must not land on the first (the
+/// pipeline remembers where it put things).
+#[test]
+fn items_put_on_a_table_spot_out_of_view_do_not_land_on_each_other() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"both on the table","steps":[
+        {"step":1,"action":"grasp","target":{"object":"apple"}},
+        {"step":2,"action":"place","target":{"object":"apple"},"destination":{"place":"table"}},
+        {"step":3,"action":"grasp","target":{"object":"orange"}},
+        {"step":4,"action":"place","target":{"object":"orange"},"destination":{"place":"table"}}]}"#,
+    )
+    .unwrap();
+    let mut both = 0;
+    for seed in 0..6 {
+        let spec = SceneSpec::with_objects(
+            SceneKind::Cabinet,
+            seed,
+            ["apple", "orange", "water bottle", "mug", "screwdriver"],
+        );
+        let Some((report, session)) = run(&spec, &plan) else {
+            continue;
+        };
+        if [0usize, 2]
+            .iter()
+            .any(|&i| report.steps[i].result().is_none())
+        {
+            continue;
+        }
+        assert!(
+            report.steps[1].result().is_some() && report.steps[3].result().is_some(),
+            "seed {seed}: {:?} / {:?}",
+            report.steps[1].outcome,
+            report.steps[3].outcome
+        );
+        let supports: Vec<String> = session
+            .world
+            .events()
+            .into_iter()
+            .filter_map(|e| match e {
+                WorldEvent::Placed(p) => Some(p.support),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(supports, ["table", "table"], "seed {seed}");
+        both += 1;
+    }
+    assert!(both >= 2, "only {both} trials held both grasps");
 }

@@ -29,7 +29,7 @@ use crate::localize::{Localization, Localizer};
 use crate::placing::{HeightMap, PlaceArea, plan_release};
 use crate::plan::{Action, Destination, Plan, Step, Target};
 use crate::segment::{PartSegmenter, Segment, SegmentQuery};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Where the named places of a plan are, in the world frame (metres).
@@ -276,6 +276,17 @@ pub struct LangGrasp {
     config: PipelineConfig,
     gripper: Gripper,
     observer: Option<Observer>,
+    /// Where this run's place steps left items (the camera may not see
+    /// them there, a table spot off to the side of a cabinet).
+    placed: std::sync::Mutex<Vec<PlacedItem>>,
+}
+
+/// An item this run put down: its footprint and top (world frame).
+#[derive(Debug, Clone)]
+struct PlacedItem {
+    object: String,
+    footprint: Vec<Point2<f32>>,
+    top_z: f32,
 }
 
 impl std::fmt::Debug for LangGrasp {
@@ -364,6 +375,7 @@ impl LangGraspBuilder {
             config: self.config,
             gripper: self.gripper,
             observer: self.observer,
+            placed: std::sync::Mutex::default(),
         })
     }
 }
@@ -458,6 +470,7 @@ impl LangGrasp {
         plan.validate(&scene.objects, scene.kind)?;
         let mut reports = Vec::with_capacity(plan.steps.len());
         let mut held: Option<Held> = None;
+        self.placed_items().clear();
         let mut failed = false;
         for (i, step) in plan.steps.iter().enumerate() {
             if failed {
@@ -721,6 +734,9 @@ impl LangGrasp {
             });
             return Err(fail(Stage::Arm, e));
         };
+        // picked up again: no longer where this run put it
+        self.placed_items()
+            .retain(|p| p.object != step.target.object);
         *held = Some(Held {
             object: step.target.object.clone(),
             grasp_world: grasp_world.clone(),
@@ -835,6 +851,133 @@ impl LangGrasp {
         (c, (c.z - bottom).max(0.0), shape)
     }
 
+    /// The first handover pose, from the usual one toward the user, at
+    /// which the held item's footprint and the gripper are above everything
+    /// seen in `frame` (and this run's placed items) by
+    /// [`HANDOVER_CLEARANCE_M`], else the one with the most room; `None`
+    /// without a shape or a finite gap anywhere.
+    fn clear_handover_pose(
+        &self,
+        h: &Held,
+        frame: &RgbdFrame,
+        user: &Point3<f32>,
+    ) -> Option<Isometry3<f32>> {
+        let shape = h.shape.as_ref()?;
+        let g = &h.grasp_world;
+        let boxes = self.gripper.boxes(g.width_m, g.depth_m);
+        let mut hand: Vec<Point3<f32>> = Vec::new();
+        for b in [&boxes.left_finger, &boxes.right_finger, &boxes.palm] {
+            for i in [-1.0f32, 0.0, 1.0] {
+                for j in [-1.0f32, 0.0, 1.0] {
+                    let e = b.half_extents;
+                    hand.push(b.center + Vector3::new(i * e.x, j * e.y, -e.z));
+                }
+            }
+        }
+        let mut candidates = Vec::new();
+        let mut standoff = HANDOVER_STANDOFF_M;
+        while standoff >= HANDOVER_MIN_STANDOFF_M - 1e-6 {
+            candidates.push(handover_pose(h, user, standoff));
+            standoff -= 0.05;
+        }
+        let reach = shape
+            .footprint
+            .iter()
+            .map(|p| (p - g.center().xy()).norm())
+            .fold(0.0f32, f32::max)
+            + self.gripper.max_opening_m;
+        let (mut lo, mut hi) = (
+            Point2::new(f32::INFINITY, f32::INFINITY),
+            Point2::new(f32::NEG_INFINITY, f32::NEG_INFINITY),
+        );
+        for c in &candidates {
+            let t = c.translation.vector.xy();
+            lo = lo.inf(&Point2::from(t));
+            hi = hi.sup(&Point2::from(t));
+        }
+        let (lo, hi) = (lo - Vector2::repeat(reach), hi + Vector2::repeat(reach));
+        let floor = shape.bottom_z.min(user.z) - 0.05;
+        let mut map = HeightMap::from_frame(frame, lo, hi, floor, user.z + 1.0, PLACE_CELL_M);
+        map.fill_unseen(HANDOVER_BLIND_CELLS);
+        // what the camera did not see of the item itself
+        map.dilate(HANDOVER_MARGIN_CELLS);
+        for item in self.placed_items().iter() {
+            for p in &item.footprint {
+                map.raise(p, item.top_z);
+            }
+        }
+        // the least gap between the item or the gripper and what is under
+        // them; the first candidate with the clearance wins, else the
+        // roomiest
+        let gap = |pose: &Isometry3<f32>| {
+            let moved = pose * g.pose.inverse();
+            let item = shape.footprint.iter().map(|p| {
+                let q = moved * Point3::new(p.x, p.y, shape.bottom_z);
+                q.z - map.at(&q.xy())
+            });
+            let grip = hand.iter().map(|q| {
+                let w = pose * q;
+                w.z - map.at(&w.xy())
+            });
+            item.chain(grip).fold(f32::INFINITY, f32::min)
+        };
+        let gaps: Vec<f32> = candidates.iter().map(gap).collect();
+        let pick = gaps
+            .iter()
+            .position(|d| *d >= HANDOVER_CLEARANCE_M)
+            .or_else(|| {
+                (0..gaps.len())
+                    .filter(|&i| gaps[i].is_finite())
+                    .max_by(|&a, &b| gaps[a].total_cmp(&gaps[b]))
+            })?;
+        candidates.into_iter().nth(pick)
+    }
+
+    /// This run's placed items (a poisoned lock still holds them).
+    fn placed_items(&self) -> std::sync::MutexGuard<'_, Vec<PlacedItem>> {
+        self.placed
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// World (x, y) of the seen points of `object`'s handle, when the
+    /// catalogue gives it one and the destination is not the handle
+    /// itself; empty when the segmenter does not find it.
+    fn handle_footprint(
+        &self,
+        frame: &RgbdFrame,
+        object: &str,
+        part: Option<&str>,
+    ) -> Vec<Point2<f32>> {
+        let has_handle = crate::catalog::object(object).is_some_and(|o| o.has_part("handle"));
+        if !has_handle || part == Some("handle") {
+            return Vec::new();
+        }
+        let Ok(found) = self
+            .segmenter
+            .segment(frame, &SegmentQuery::part(object, "handle"))
+        else {
+            return Vec::new();
+        };
+        let Some(seg) = found
+            .into_iter()
+            .find(|s| !s.mask.is_empty() && !s.part_fallback)
+        else {
+            return Vec::new();
+        };
+        let k = &frame.intrinsics;
+        let w = seg.mask.width();
+        seg.mask
+            .indices()
+            .filter_map(|i| {
+                let (u, v) = (i % w, i / w);
+                let z = frame.depth.depth_m(u, v)?;
+                let p = k.deproject(u as f32, v as f32, z);
+                Some((frame.camera_to_world * p).xy())
+            })
+            .collect()
+    }
+
     fn release_step(
         &self,
         step: &Step,
@@ -865,7 +1008,13 @@ impl LangGrasp {
         let (cmd, pose) = match (step.action, &step.destination) {
             (Action::Handover, _) => {
                 let user = Point3::from(self.config.places.user_m);
-                let pose = handover_pose(&h, &user);
+                // a fresh look: the item must come clear of what is around
+                // it (a shelf above, the cabinet's walls)
+                let pose = camera
+                    .capture()
+                    .ok()
+                    .and_then(|f| self.clear_handover_pose(&h, &f, &user))
+                    .unwrap_or_else(|| handover_pose(&h, &user, HANDOVER_STANDOFF_M));
                 (
                     ArmCommand::Handover {
                         pose,
@@ -918,8 +1067,11 @@ impl LangGrasp {
                         let spot = container_spot(&det, &frame.camera_to_world);
                         let pts = target_points_world(&det.localization, &frame.camera_to_world);
                         detection = Some(det);
-                        let area = PlaceArea::container(&pts, CONTAINER_INSET_M)
+                        let mut area = PlaceArea::container(&pts, CONTAINER_INSET_M)
                             .unwrap_or_else(|| PlaceArea::around(&spot, 0.0));
+                        // leave the container's handle free for a later grasp
+                        area.keep_clear = self.handle_footprint(&frame, object, part.as_deref());
+                        area.keep_clear_m = HANDLE_KEEP_CLEAR_M;
                         place_frame = Some(frame);
                         (spot, area)
                     }
@@ -930,9 +1082,16 @@ impl LangGrasp {
                     // without a frame the configured spot is used as it is.
                     None => camera.capture().ok(),
                 };
-                let planned = frame
-                    .as_ref()
-                    .and_then(|f| plan_release_on(&h, f, &area, self.config.place_clearance_m));
+                let planned = frame.as_ref().and_then(|f| {
+                    plan_release_on(
+                        &h,
+                        f,
+                        &area,
+                        self.config.place_clearance_m,
+                        &self.gripper,
+                        &self.placed_items(),
+                    )
+                });
                 let pose =
                     planned.unwrap_or_else(|| place_pose(&h, &spot, self.config.place_clearance_m));
                 (
@@ -973,6 +1132,22 @@ impl LangGrasp {
             Error::Safety(_) => fail(Stage::Safety, e),
             other => fail(Stage::Arm, other),
         })?;
+        if step.action == Action::Place
+            && let Some(shape) = &h.shape
+        {
+            // remember where it went: the item moved as the gripper did
+            let moved = pose * h.grasp_world.pose.inverse();
+            let bottom = moved * Point3::new(shape.centre.x, shape.centre.y, shape.bottom_z);
+            self.placed_items().push(PlacedItem {
+                object: h.object.clone(),
+                footprint: shape
+                    .footprint
+                    .iter()
+                    .map(|p| (moved * Point3::new(p.x, p.y, shape.bottom_z)).xy())
+                    .collect(),
+                top_z: bottom.z + (shape.top_z - shape.bottom_z),
+            });
+        }
         *held = None;
         Ok(StepResult {
             detection,
@@ -983,6 +1158,27 @@ impl LangGrasp {
         })
     }
 }
+
+/// How far short of the user's hand an item is held out, metres; nearer
+/// (down to [`HANDOVER_MIN_STANDOFF_M`]) when that spot is not clear of
+/// what the camera sees.
+const HANDOVER_STANDOFF_M: f32 = 0.2;
+/// Nearest an item is held to the user's hand, metres.
+const HANDOVER_MIN_STANDOFF_M: f32 = 0.05;
+/// Least gap between a handed-over item (and the gripper) and what is seen
+/// under it, metres.
+const HANDOVER_CLEARANCE_M: f32 = 0.02;
+
+/// Cells (of `PLACE_CELL_M`) over which what the camera saw standing is
+/// taken to go on into a blind spot beside it, for the handover check.
+const HANDOVER_BLIND_CELLS: usize = 8;
+
+/// Cells of margin kept around what is seen, for the handover check.
+const HANDOVER_MARGIN_CELLS: usize = 2;
+
+/// Least distance between a released item and its container's handle:
+/// two fingers around the handle, with their clearance, metres.
+const HANDLE_KEEP_CLEAR_M: f32 = 0.035;
 
 /// Half-side of the square searched for a free spot around a configured
 /// table or shelf place, metres.
@@ -1009,6 +1205,8 @@ fn plan_release_on(
     frame: &RgbdFrame,
     area: &PlaceArea,
     clearance_m: f32,
+    gripper: &Gripper,
+    placed: &[PlacedItem],
 ) -> Option<Isometry3<f32>> {
     let shape = h.shape.as_ref()?;
     let reach = shape
@@ -1019,7 +1217,7 @@ fn plan_release_on(
         + 0.05;
     let lo = area.lo - Vector2::repeat(reach);
     let hi = area.hi + Vector2::repeat(reach);
-    let map = HeightMap::from_frame(
+    let mut map = HeightMap::from_frame(
         frame,
         lo,
         hi,
@@ -1027,12 +1225,31 @@ fn plan_release_on(
         area.floor_z + PLACE_REACH_M,
         PLACE_CELL_M,
     );
+    for item in placed {
+        for p in &item.footprint {
+            map.raise(p, item.top_z);
+        }
+    }
     let g = &h.grasp_world;
     let half = 0.5 * g.width_m;
-    let tips: Vec<Point3<f32>> = [-half, half]
+    let mut tips: Vec<Point3<f32>> = [-half, half]
         .iter()
         .map(|s| g.center() + g.closing_axis() * *s + g.approach() * g.depth_m)
         .collect();
+    // and the fingers and palm, kept above what is seen just as the tips
+    // are (a wall or a tall neighbour beside the spot)
+    let boxes = gripper.boxes(g.width_m, g.depth_m);
+    for b in [&boxes.left_finger, &boxes.right_finger, &boxes.palm] {
+        for i in [-1.0f32, 0.0, 1.0] {
+            for j in [-1.0f32, 0.0, 1.0] {
+                for k in [-1.0f32, 0.0, 1.0] {
+                    let e = b.half_extents;
+                    let local = b.center + Vector3::new(i * e.x, j * e.y, k * e.z);
+                    tips.push(g.pose * local);
+                }
+            }
+        }
+    }
     plan_release(shape, &g.pose, &tips, area, &map, clearance_m, PLACE_CELL_M)
         .map(|r| r.gripper_pose)
 }
@@ -1115,7 +1332,7 @@ fn place_pose(h: &Held, spot: &Point3<f32>, clearance_m: f32) -> Isometry3<f32> 
 /// The gripper pose at the handover point: the held item is turned about
 /// the vertical so that its free end (from the grasp toward the item's
 /// centroid) points at the user, and lifted to the user's hand height.
-fn handover_pose(h: &Held, user: &Point3<f32>) -> Isometry3<f32> {
+fn handover_pose(h: &Held, user: &Point3<f32>, standoff_m: f32) -> Isometry3<f32> {
     let g = h.grasp_world.center();
     let free = h.object_centroid_world - g;
     let free_xy = Vector3::new(free.x, free.y, 0.0);
@@ -1128,9 +1345,10 @@ fn handover_pose(h: &Held, user: &Point3<f32>) -> Isometry3<f32> {
         0.0
     };
     let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
-    // Hold the item 0.2 m short of the user's hand, on the line to them.
+    // Hold the item `standoff_m` short of the user's hand, on the line to
+    // them.
     let dir = to_user.try_normalize(1e-6).unwrap_or_else(Vector3::x);
-    let reach = (to_user.norm() - 0.2).max(0.0);
+    let reach = (to_user.norm() - standoff_m).max(0.0);
     let goal = Point3::new(g.x, g.y, user.z) + dir * reach;
     Isometry3::from_parts(
         Translation3::from(goal.coords),

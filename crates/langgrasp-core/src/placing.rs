@@ -117,6 +117,12 @@ pub(crate) struct PlaceArea {
     pub inset_m: f32,
     /// Height of the floor (the table top, a shelf, a container's bottom).
     pub floor_z: f32,
+    /// Points (world x, y) of a part to leave free for a later grasp (a
+    /// basket's handle): no footprint point of the item comes within
+    /// `keep_clear_m` of them, unless nowhere else is left.
+    pub keep_clear: Vec<Point2<f32>>,
+    /// Least distance kept from `keep_clear`, metres.
+    pub keep_clear_m: f32,
 }
 
 impl PlaceArea {
@@ -129,6 +135,8 @@ impl PlaceArea {
             outline: Vec::new(),
             inset_m: 0.0,
             floor_z: spot.z,
+            keep_clear: Vec::new(),
+            keep_clear_m: 0.0,
         }
     }
 
@@ -161,6 +169,8 @@ impl PlaceArea {
                 Vec::new()
             },
             floor_z,
+            keep_clear: Vec::new(),
+            keep_clear_m: 0.0,
         })
     }
 
@@ -311,6 +321,72 @@ impl HeightMap {
         }
     }
 
+    /// Raises the cells within two of the one under `p` to at least `z`:
+    /// an item known to be there (the map's own one-cell dilation, and one
+    /// more for the side of it the camera did not see).
+    pub fn raise(&mut self, p: &Point2<f32>, z: f32) {
+        let cx = ((p.x - self.origin.x) / self.cell_m).floor() as i64;
+        let cy = ((p.y - self.origin.y) / self.cell_m).floor() as i64;
+        for y in (cy - 2).max(0)..(cy + 3).min(self.ny as i64) {
+            for x in (cx - 2).max(0)..(cx + 3).min(self.nx as i64) {
+                let k = y as usize * self.nx + x as usize;
+                if z > self.max_z[k] {
+                    self.max_z[k] = z;
+                }
+            }
+        }
+    }
+
+    /// Gives every cell nothing was seen in the highest seen height within
+    /// `radius` cells of it: what stands next to a blind spot (the front
+    /// edge of a shelf whose board the camera cannot see) is taken to go on
+    /// into it.
+    pub fn fill_unseen(&mut self, radius: usize) {
+        let r = radius as i64;
+        let src = self.max_z.clone();
+        for y in 0..self.ny as i64 {
+            for x in 0..self.nx as i64 {
+                let k = y as usize * self.nx + x as usize;
+                if src[k] > f32::NEG_INFINITY {
+                    continue;
+                }
+                let mut m = f32::NEG_INFINITY;
+                for yy in (y - r).max(0)..(y + r + 1).min(self.ny as i64) {
+                    for xx in (x - r).max(0)..(x + r + 1).min(self.nx as i64) {
+                        m = m.max(src[yy as usize * self.nx + xx as usize]);
+                    }
+                }
+                self.max_z[k] = m;
+            }
+        }
+    }
+
+    /// Raises every cell to the highest within `radius` cells of it: a
+    /// margin around everything on the map.
+    pub fn dilate(&mut self, radius: usize) {
+        let r = radius as i64;
+        let src = self.max_z.clone();
+        for y in 0..self.ny as i64 {
+            for x in 0..self.nx as i64 {
+                let mut m = f32::NEG_INFINITY;
+                for yy in (y - r).max(0)..(y + r + 1).min(self.ny as i64) {
+                    for xx in (x - r).max(0)..(x + r + 1).min(self.nx as i64) {
+                        m = m.max(src[yy as usize * self.nx + xx as usize]);
+                    }
+                }
+                self.max_z[y as usize * self.nx + x as usize] = m;
+            }
+        }
+    }
+
+    /// Index of the cell under `p`, `None` off the map.
+    pub fn cell(&self, p: &Point2<f32>) -> Option<usize> {
+        let cx = ((p.x - self.origin.x) / self.cell_m).floor();
+        let cy = ((p.y - self.origin.y) / self.cell_m).floor();
+        (cx >= 0.0 && cy >= 0.0 && cx < self.nx as f32 && cy < self.ny as f32)
+            .then(|| cy as usize * self.nx + cx as usize)
+    }
+
     /// Highest seen point of the cell under `p` (`-∞` when none was seen or
     /// `p` is off the map).
     pub fn at(&self, p: &Point2<f32>) -> f32 {
@@ -398,6 +474,31 @@ pub(crate) struct Release {
     pub rest_z: f32,
 }
 
+/// The cells of `map` whose centre is within `area.keep_clear_m` of a
+/// keep-clear point; `None` when there are none.
+fn keep_out(area: &PlaceArea, map: &HeightMap) -> Option<Vec<bool>> {
+    let r = area.keep_clear_m;
+    if area.keep_clear.is_empty() || !(r.is_finite() && r > 0.0) {
+        return None;
+    }
+    let mut out = vec![false; map.nx * map.ny];
+    let reach = (r / map.cell_m).ceil() as i64 + 1;
+    for p in &area.keep_clear {
+        let cx = ((p.x - map.origin.x) / map.cell_m).floor() as i64;
+        let cy = ((p.y - map.origin.y) / map.cell_m).floor() as i64;
+        for y in (cy - reach).max(0)..(cy + reach + 1).min(map.ny as i64) {
+            for x in (cx - reach).max(0)..(cx + reach + 1).min(map.nx as i64) {
+                let centre = map.origin
+                    + Vector2::new((x as f32 + 0.5) * map.cell_m, (y as f32 + 0.5) * map.cell_m);
+                if (centre - p).norm() <= r {
+                    out[y as usize * map.nx + x as usize] = true;
+                }
+            }
+        }
+    }
+    out.iter().any(|b| *b).then_some(out)
+}
+
 /// The best release of `item`, held by a gripper at `grasp_pose` with
 /// fingertips `tips` (world frame, at grasp time), over `area`.
 /// `None` when the area holds no grid point.
@@ -426,41 +527,60 @@ pub(crate) fn plan_release(
         (span.x - (nx - 1) as f32 * cell_m) * 0.5,
         (span.y - (ny - 1) as f32 * cell_m) * 0.5,
     );
+    // Cells within `keep_clear_m` of a keep-clear point, on the height
+    // map's grid; released first away from them, then anywhere.
+    let blocked = keep_out(area, map);
+    let passes: &[bool] = if blocked.is_some() {
+        &[true, false]
+    } else {
+        &[false]
+    };
     let mut best: Option<(f32, Point2<f32>, f32, f32)> = None;
-    for &yaw in &YAWS {
-        let rot = nalgebra::Rotation2::new(yaw);
-        let rel: Vec<Vector2<f32>> = item
-            .footprint
-            .iter()
-            .map(|p| rot * (p - item.centre))
-            .collect();
-        let tips_rel: Vec<(Vector2<f32>, f32)> = tips
-            .iter()
-            .map(|t| (rot * (t.xy() - item.centre), t.z - item.bottom_z))
-            .collect();
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = area.lo + off + Vector2::new(i as f32 * cell_m, j as f32 * cell_m);
-                if !area.admits(&c) {
-                    continue;
-                }
-                let mut rest = area.floor_z;
-                for r in &rel {
-                    rest = rest.max(map.at(&(c + r)));
-                }
-                // The item's bottom goes to rest + clearance; each fingertip
-                // keeps its height above the item's bottom.
-                let bottom = rest + clearance_m;
-                let tips_clear = tips_rel
-                    .iter()
-                    .all(|(r, dz)| bottom + dz >= map.at(&(c + r)) + 0.5 * clearance_m);
-                if !tips_clear {
-                    continue;
-                }
-                let cost =
-                    rest - area.floor_z + W_DIST * (c - area.centre).norm() + W_YAW * yaw.abs();
-                if best.is_none_or(|(b, ..)| cost < b) {
-                    best = Some((cost, c, yaw, rest));
+    for &strict in passes {
+        if best.is_some() {
+            break;
+        }
+        for &yaw in &YAWS {
+            let rot = nalgebra::Rotation2::new(yaw);
+            let rel: Vec<Vector2<f32>> = item
+                .footprint
+                .iter()
+                .map(|p| rot * (p - item.centre))
+                .collect();
+            let tips_rel: Vec<(Vector2<f32>, f32)> = tips
+                .iter()
+                .map(|t| (rot * (t.xy() - item.centre), t.z - item.bottom_z))
+                .collect();
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = area.lo + off + Vector2::new(i as f32 * cell_m, j as f32 * cell_m);
+                    if !area.admits(&c) {
+                        continue;
+                    }
+                    if strict
+                        && let Some(b) = &blocked
+                        && rel.iter().any(|r| map.cell(&(c + r)).is_some_and(|k| b[k]))
+                    {
+                        continue;
+                    }
+                    let mut rest = area.floor_z;
+                    for r in &rel {
+                        rest = rest.max(map.at(&(c + r)));
+                    }
+                    // The item's bottom goes to rest + clearance; each fingertip
+                    // keeps its height above the item's bottom.
+                    let bottom = rest + clearance_m;
+                    let tips_clear = tips_rel
+                        .iter()
+                        .all(|(r, dz)| bottom + dz >= map.at(&(c + r)) + 0.5 * clearance_m);
+                    if !tips_clear {
+                        continue;
+                    }
+                    let cost =
+                        rest - area.floor_z + W_DIST * (c - area.centre).norm() + W_YAW * yaw.abs();
+                    if best.is_none_or(|(b, ..)| cost < b) {
+                        best = Some((cost, c, yaw, rest));
+                    }
                 }
             }
         }
@@ -580,6 +700,107 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn release_keeps_clear_of_a_handle_and_falls_back_when_it_must() {
+        // A free 0.3 m area; a handle's footprint runs across its middle
+        // along y (x = 0).
+        let frame = frame_of(|_, _| 0.0);
+        let item =
+            ItemShape::from_points(&square_item(Point2::new(0.4, 0.0), 0.03), Some(0.0)).unwrap();
+        let grasp = Isometry3::translation(0.4, 0.0, 0.10);
+        let mut area = PlaceArea::around(&Point3::origin(), 0.12);
+        area.keep_clear = (-10..=10)
+            .map(|i| Point2::new(0.0, i as f32 * 0.01))
+            .collect();
+        area.keep_clear_m = 0.035;
+        let (lo, hi) = (
+            area.lo - Vector2::repeat(0.1),
+            area.hi + Vector2::repeat(0.1),
+        );
+        let map = HeightMap::from_frame(&frame, lo, hi, -0.01, 0.3, 0.01);
+        let r = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
+        // item half-size 3 cm + 3.5 cm kept clear, within a cell
+        assert!(
+            r.item_centre.x.abs() >= 0.065 - 0.011,
+            "released at {:?}, over the handle",
+            r.item_centre
+        );
+        assert!(r.rest_z.abs() < 0.01);
+        // an area with no room beside the handle still gets a release
+        let mut tight = PlaceArea::around(&Point3::origin(), 0.02);
+        tight.keep_clear = area.keep_clear.clone();
+        tight.keep_clear_m = 0.035;
+        let r = plan_release(&item, &grasp, &[], &tight, &map, 0.02, 0.01).unwrap();
+        assert!(r.item_centre.coords.norm() <= 0.03);
+    }
+
+    #[test]
+    fn a_blind_spot_next_to_something_tall_is_taken_as_tall() {
+        // a 20 cm block at x > 0.05 on a floor at 2 cm
+        let frame = frame_of(|x, _| if x > 0.05 { 0.2 } else { 0.02 });
+        let mut map = HeightMap::from_frame(
+            &frame,
+            Point2::new(-0.2, -0.2),
+            Point2::new(0.2, 0.2),
+            -0.01,
+            0.3,
+            0.01,
+        );
+        // blind columns of cells: x in [0.0, 0.04) next to the block (its
+        // dilated edge is the cell at x = 0.04), and x in [-0.18, -0.15) far
+        // from it
+        let blind = |x: usize| (20..24).contains(&x) || (2..5).contains(&x);
+        for y in 0..map.ny {
+            for x in (0..map.nx).filter(|x| blind(*x)) {
+                map.max_z[y * map.nx + x] = f32::NEG_INFINITY;
+            }
+        }
+        let at = |m: &HeightMap, x: f32| m.at(&Point2::new(x, 0.0));
+        assert_eq!(at(&map, 0.025), f32::NEG_INFINITY);
+        map.fill_unseen(3);
+        // within 3 cells of the block: its height; farther: the floor's
+        assert!((at(&map, 0.015) - 0.2).abs() < 0.01, "{}", at(&map, 0.015));
+        assert!((at(&map, 0.035) - 0.2).abs() < 0.01);
+        assert!(
+            (at(&map, 0.005) - 0.02).abs() < 0.005,
+            "{}",
+            at(&map, 0.005)
+        );
+        assert!((at(&map, -0.165) - 0.02).abs() < 0.005);
+        // seen cells are left as they were
+        assert!((at(&map, -0.1) - 0.02).abs() < 0.005);
+        // a margin of 2 cells around the block
+        let edge = at(&map, 0.005);
+        map.dilate(2);
+        assert!((at(&map, -0.005) - 0.2).abs() < 0.01);
+        assert!((at(&map, -0.1) - 0.02).abs() < 0.005);
+        assert!(at(&map, 0.005) >= edge);
+    }
+
+    #[test]
+    fn a_raised_cell_is_taken_as_occupied() {
+        // nothing seen: an item this run put down is stamped onto the map
+        let frame = frame_of(|_, _| 0.0);
+        let mut map = HeightMap::from_frame(
+            &frame,
+            Point2::new(-0.2, -0.2),
+            Point2::new(0.2, 0.2),
+            -0.01,
+            0.3,
+            0.01,
+        );
+        let p = Point2::new(0.05, 0.05);
+        assert!(map.at(&p) < 0.01);
+        map.raise(&p, 0.08);
+        assert!((map.at(&p) - 0.08).abs() < 1e-6);
+        // its neighbours too, two cells out, not beyond
+        assert!((map.at(&Point2::new(0.065, 0.055)) - 0.08).abs() < 1e-6);
+        assert!(map.at(&Point2::new(0.085, 0.055)) < 0.01);
+        // off the map: nothing happens
+        map.raise(&Point2::new(5.0, 5.0), 1.0);
+        assert_eq!(map.cell(&Point2::new(5.0, 5.0)), None);
     }
 
     #[test]
