@@ -12,6 +12,13 @@
 //! `d = 0` (no reading) or `z` outside `[near_m, far_m]` are skipped. Every
 //! point keeps its source pixel index `v · width + u` and, when an RGB image
 //! is given, its colour.
+//!
+//! The run-mask path has two kernels with bit-identical results: on an
+//! `x86_64` CPU with AVX-512 (F, BW, VL) and BMI2, detected at run time, a
+//! colour-free deprojection packs the accepted pixels of every 16 with
+//! `compress` instructions (a hole in the depth costs nothing); otherwise
+//! spans are cut into stretches of valid depth written with SSE2 block
+//! stores.
 
 use crate::error::PclError;
 use crate::morph::{
@@ -391,7 +398,7 @@ pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: 
     let w = k.width as usize;
     let n_max = runs.count();
     // `BLOCK` spare elements for the block writes of the unfiltered path.
-    let cap = if FILTER { n_max } else { n_max + BLOCK };
+    let cap = if FILTER { n_max } else { n_max + SPARE };
     let points = Vec::with_capacity(cap);
     let pixels = Vec::with_capacity(cap);
     let colors = rgb.map(|_| Vec::with_capacity(n_max));
@@ -429,6 +436,20 @@ pub(crate) fn deproject_spans_where<F: Fn(f32, f32, f32) -> bool, const FILTER: 
     };
     if !FILTER {
         let rays = RayTable::new(k, c0, c1);
+        #[cfg(target_arch = "x86_64")]
+        if rgb_raw.is_none() && wide_allowed() {
+            let t = tmask.unwrap_or(&[]);
+            // SAFETY: `wide::available` just found the CPU features the
+            // kernel is compiled for.
+            unsafe {
+                if tmask.is_some() {
+                    wide::spans::<true>(&mut out, runs, data, t, &rays, w, lim, k);
+                } else {
+                    wide::spans::<false>(&mut out, runs, data, t, &rays, w, lim, k);
+                }
+            }
+            return out.into_deprojected();
+        }
         match (rgb_raw, tmask) {
             (Some(raw), Some(m)) => {
                 fast_spans::<true, true>(&mut out, runs, data, raw, m, &rays, w, lim, k)
@@ -627,6 +648,10 @@ fn spans_into<const COLOR: bool, const TARGET: bool, const FILTER: bool>(
 /// possible output and the ray table `BLOCK` columns of padding.
 const BLOCK: usize = 4;
 
+/// Spare capacity of every channel of the unfiltered path: enough for the
+/// `BLOCK` writes and for the 16-lane ones of [`wide::spans`].
+const SPARE: usize = 16;
+
 /// The unfiltered span loop: every span is cut into maximal stretches of
 /// accepted depth, found 64 pixels at a time from a validity bit mask, and
 /// each stretch is written with exact-size bulk stores into capacity
@@ -655,7 +680,7 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
         colors,
         target,
     } = out;
-    let cap = runs.count() + BLOCK;
+    let cap = runs.count() + SPARE;
     points.reserve(cap);
     pixels.reserve(cap);
     let (n0, x0) = (points.len(), pixels.len());
@@ -936,15 +961,210 @@ unsafe fn points_sse2(
 }
 
 #[cfg(test)]
+thread_local! {
+    /// Set by tests to exercise the portable path on a CPU that has
+    /// AVX-512.
+    static PORTABLE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether the unfiltered, colour-free path may take [`wide::spans`].
+#[cfg(target_arch = "x86_64")]
+fn wide_allowed() -> bool {
+    #[cfg(test)]
+    if PORTABLE_ONLY.with(std::cell::Cell::get) {
+        return false;
+    }
+    wide::available()
+}
+
+/// The AVX-512 span loop: sixteen pixels at a time, with no stretches. The
+/// accepted lanes' `x`, `y`, `z` and pixel indices are packed to the front
+/// by `compress` instructions and the points interleaved by two-source
+/// permutes, then stored whole at the output cursor, which advances by the
+/// number of accepted lanes; the target indices are the ranks of the
+/// accepted lanes inside the target mask (`pext` of the target bits by the
+/// accepted ones), packed the same way. A hole in the depth costs nothing
+/// extra. Same arithmetic as the scalar formula, so bit-identical.
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use super::{Limits, RayTable, RunMask, SPARE, Sink};
+    use langgrasp_core::CameraIntrinsics;
+    use std::arch::x86_64::{
+        __m512i, _mm_mask_cmpneq_epi8_mask, _mm_maskz_loadu_epi8, _mm_setzero_si128,
+        _mm256_mask_cmple_epu16_mask, _mm256_maskz_loadu_epi16, _mm256_set1_epi16,
+        _mm256_sub_epi16, _mm512_add_epi32, _mm512_cvtepi32_ps, _mm512_cvtepu16_epi32,
+        _mm512_maskz_compress_epi32, _mm512_maskz_compress_ps, _mm512_maskz_loadu_ps,
+        _mm512_mul_ps, _mm512_permutex2var_ps, _mm512_set1_epi32, _mm512_set1_ps,
+        _mm512_setr_epi32, _mm512_storeu_epi32, _mm512_storeu_ps, _pext_u32,
+    };
+
+    /// Whether the CPU has what [`spans`] is compiled for (`std` caches
+    /// the answers).
+    pub(super) fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("bmi2")
+            && std::arch::is_x86_feature_detected!("popcnt")
+    }
+
+    /// Lane indices of the two permutes building output vector `q` of a
+    /// 16-point block (floats `16q .. 16q + 16` of `x0 y0 z0 x1 …`):
+    /// first `x`/`y` from `(xc, yc)`, then `z` from `zc` over the result.
+    const fn perm(q: usize) -> ([i32; 16], [i32; 16]) {
+        let (mut xy, mut z) = ([0i32; 16], [0i32; 16]);
+        let mut l = 0;
+        while l < 16 {
+            let p = 16 * q + l;
+            let (i, c) = ((p / 3) as i32, p % 3);
+            xy[l] = if c == 1 { 16 + i } else { i };
+            z[l] = if c == 2 { 16 + i } else { l as i32 };
+            l += 1;
+        }
+        (xy, z)
+    }
+    const PERMS: [([i32; 16], [i32; 16]); 3] = [perm(0), perm(1), perm(2)];
+
+    #[target_feature(enable = "avx512f")]
+    fn load_idx(a: &[i32; 16]) -> __m512i {
+        _mm512_setr_epi32(
+            a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12], a[13],
+            a[14], a[15],
+        )
+    }
+
+    /// # Safety
+    /// The CPU must have the features of [`available`]; inputs checked as
+    /// for [`super::fast_spans`] (`tmask` the target mask when `TARGET`).
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f,avx512bw,avx512vl,bmi2,popcnt")]
+    pub(super) unsafe fn spans<const TARGET: bool>(
+        out: &mut Sink,
+        runs: &RunMask,
+        data: &[u16],
+        tmask: &[u8],
+        rays: &RayTable,
+        w: usize,
+        lim: Limits,
+        k: &CameraIntrinsics,
+    ) {
+        let Sink {
+            points,
+            pixels,
+            target,
+            ..
+        } = out;
+        let cap = runs.count() + SPARE;
+        points.reserve(cap);
+        pixels.reserve(cap);
+        let (n0, x0) = (points.len(), pixels.len());
+        let t0 = target.as_ref().map_or(0, Vec::len);
+        let tgs = match target.as_mut() {
+            Some(t) if TARGET => {
+                t.reserve(cap);
+                t.spare_capacity_mut()[..cap].as_mut_ptr().cast::<i32>()
+            }
+            _ => std::ptr::null_mut(),
+        };
+        let pts = points.spare_capacity_mut()[..cap]
+            .as_mut_ptr()
+            .cast::<f32>();
+        let pxs = pixels.spare_capacity_mut()[..cap]
+            .as_mut_ptr()
+            .cast::<i32>();
+        let idx: [(__m512i, __m512i); 3] = [
+            (load_idx(&PERMS[0].0), load_idx(&PERMS[0].1)),
+            (load_idx(&PERMS[1].0), load_idx(&PERMS[1].1)),
+            (load_idx(&PERMS[2].0), load_idx(&PERMS[2].1)),
+        ];
+        let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        let (dmin, span) = (
+            _mm256_set1_epi16(lim.dmin as i16),
+            _mm256_set1_epi16(lim.span as i16),
+        );
+        let sv = _mm512_set1_ps(lim.scale);
+        let zero8 = _mm_setzero_si128();
+        // Output cursors (relative to `n0` / `t0`).
+        let (mut n, mut nt) = (0usize, 0usize);
+        for (v, row_spans) in runs.rows() {
+            let ry = _mm512_set1_ps(((f64::from(v) - k.cy) / k.fy) as f32);
+            let row = v as usize * w;
+            for s in row_spans {
+                let (a, b) = (row + s[0] as usize, row + s[1] as usize);
+                let mut j = a;
+                while j < b {
+                    let len = (b - j).min(16);
+                    let lm = (u32::MAX >> (32 - len)) as u16;
+                    // SAFETY: every access is a masked load of lanes
+                    // `0..len` (inside `data`, `rays.rx` and `tmask`: the
+                    // spans lie in the image and the ray table covers their
+                    // columns) or a store of 16 lanes at a cursor below
+                    // `runs.count()` into capacity `runs.count() + SPARE`.
+                    unsafe {
+                        let d = _mm256_maskz_loadu_epi16(lm, data.as_ptr().add(j).cast::<i16>());
+                        let ok = _mm256_mask_cmple_epu16_mask(lm, _mm256_sub_epi16(d, dmin), span);
+                        let z = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_cvtepu16_epi32(d)), sv);
+                        let rx = _mm512_maskz_loadu_ps(lm, rays.rx.as_ptr().add(j - row - rays.c0));
+                        let x = _mm512_maskz_compress_ps(ok, _mm512_mul_ps(rx, z));
+                        let y = _mm512_maskz_compress_ps(ok, _mm512_mul_ps(ry, z));
+                        let z = _mm512_maskz_compress_ps(ok, z);
+                        let o = pts.add(3 * n);
+                        for (q, (ixy, iz)) in idx.iter().enumerate() {
+                            let t = _mm512_permutex2var_ps(x, *ixy, y);
+                            _mm512_storeu_ps(o.add(16 * q), _mm512_permutex2var_ps(t, *iz, z));
+                        }
+                        let px = _mm512_add_epi32(_mm512_set1_epi32(j as i32), iota);
+                        _mm512_storeu_epi32(pxs.add(n), _mm512_maskz_compress_epi32(ok, px));
+                        if TARGET {
+                            let m = _mm_maskz_loadu_epi8(lm, tmask.as_ptr().add(j).cast::<i8>());
+                            let inside = _mm_mask_cmpneq_epi8_mask(ok, m, zero8);
+                            let ranks = _pext_u32(u32::from(inside), u32::from(ok)) as u16;
+                            let base = _mm512_add_epi32(_mm512_set1_epi32((n0 + n) as i32), iota);
+                            _mm512_storeu_epi32(
+                                tgs.add(nt),
+                                _mm512_maskz_compress_epi32(ranks, base),
+                            );
+                            nt += ranks.count_ones() as usize;
+                        }
+                        n += ok.count_ones() as usize;
+                    }
+                    j += 16;
+                }
+            }
+        }
+        // SAFETY: every accepted lane was stored below the cursor before it
+        // advanced past it, so `0..n` of the points' and pixels' spare
+        // capacity (and `0..nt` of the target's, `nt ≤ n`) is initialised.
+        unsafe {
+            points.set_len(n0 + n);
+            pixels.set_len(x0 + n);
+        }
+        if TARGET && let Some(t) = target.as_mut() {
+            // SAFETY: as above.
+            unsafe { t.set_len(t0 + nt) };
+        }
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The unfiltered fast path (stretches, block writes, SIMD kernel, run
-    /// merge for the target) gives bit for bit what the per-pixel cursor
-    /// loop of the filtered path gives with a filter that keeps everything,
-    /// on random frames whose spans reach the last pixels of the image.
+    /// The unfiltered fast paths (the AVX-512 one where the CPU has it, and
+    /// the portable one: stretches, block writes, SIMD kernel, run merge
+    /// for the target) give bit for bit what the per-pixel cursor loop of
+    /// the filtered path gives with a filter that keeps everything, on
+    /// random frames whose spans reach the last pixels of the image.
     #[test]
     fn fast_path_matches_the_pixel_loop() {
+        for portable in [false, true] {
+            PORTABLE_ONLY.with(|p| p.set(portable));
+            fast_path_matches_the_pixel_loop_once();
+        }
+        PORTABLE_ONLY.with(|p| p.set(false));
+    }
+
+    fn fast_path_matches_the_pixel_loop_once() {
         let mut s = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = move || {
             s ^= s << 13;
@@ -974,7 +1194,12 @@ mod tests {
                     1 => DepthRange::new(0.5, 2.0).expect("range"),
                     _ => DepthRange::new(3.5, 4.0).expect("range"),
                 };
-                for (c, t) in [(None, None), (Some(&rgb), Some(&target))] {
+                for (c, t) in [
+                    (None, None),
+                    (None, Some(&target)),
+                    (Some(&rgb), None),
+                    (Some(&rgb), Some(&target)),
+                ] {
                     let fast = deproject_spans(&depth, &k, c, range, &runs, t);
                     let slow = deproject_spans_where::<_, true>(
                         &depth,
