@@ -143,9 +143,13 @@ use rayon::prelude::*;
 /// Fewest other-part points between the fingers, beyond a part's deepest
 /// seen point, that stop the fingertips there (step 4).
 const PART_BEYOND_POINTS: usize = 3;
-/// Cosine of the largest angle between a sample's normal and `up` for the
-/// top-down family (60°).
-const TOP_DOWN_COS: f32 = 0.5;
+/// Cosines of the largest and least angles between a sample's normal and
+/// `up` for the top-down family (60° and 25°: nearer to `up`, the roll
+/// family's approaches about `−n` already come from nearly straight above).
+const TOP_DOWN_COS: (f32, f32) = (0.5, 0.906);
+/// Highest a sample may lie above the support for the top-down family (a
+/// low item; a taller one is closed on from its sides), metres.
+const TOP_DOWN_MAX_HEIGHT_M: f32 = 0.04;
 /// A non-target point this far from every target point belongs to another
 /// part (nearer, it is the part's own edge mislabelled by the mask), metres.
 const PART_GAP_M: f32 = 0.004;
@@ -209,10 +213,11 @@ pub struct AntipodalConfig {
     /// normal (the sample is one contact), approaching from above (tilted
     /// by `tilts_deg` about the closing axis) and along the camera ray.
     pub antipodal_pairs: bool,
-    /// Also approach straight down at samples on the upper side of an item
-    /// (normal within 60° of `up`, not snapped to it), closing level across
-    /// the local principal axis: the grasp of a pen or a handle lying on
-    /// the table, whose side normals point away from `up`.
+    /// Also approach straight down at samples on the upper side of a low
+    /// item (normal 25° to 60° from `up`, at most 4 cm above the support
+    /// plane), closing level across the local principal
+    /// axis: the grasp of a pen or a handle lying on the table, whose side
+    /// normals point away from `up`.
     pub top_down_family: bool,
     /// Friction coefficient μ of the friction cone (half-angle `atan μ`).
     pub friction_coef: f32,
@@ -957,8 +962,12 @@ impl Prepared {
             }
         }
         if cfg.top_down_family
-            && nu < snap.cos()
-            && nu >= TOP_DOWN_COS
+            && nu < TOP_DOWN_COS.1
+            && nu >= TOP_DOWN_COS.0
+            && self
+                .support
+                .as_ref()
+                .is_some_and(|sp| sp.height(&p) <= TOP_DOWN_MAX_HEIGHT_M)
             && let Some(ah) = (axis - s.intent.up * axis.dot(&s.intent.up)).try_normalize(0.3)
         {
             // the upper side of a low, long item (a pen, a handle lying on
