@@ -43,6 +43,10 @@
 //!    exactly), approaching from above (the projection of `−up`, tilted
 //!    by `tilts_deg` about `x`) and along the camera ray; the opposite
 //!    contact is wherever the content ends, and its normal is scored.
+//!    With `top_down_family`, at a sample on the upper side of a low item
+//!    (normal 25°–60° from `up`, at most 4 cm above the support plane):
+//!    `z = −up`, `x` level and across the horizontal part of `a` (a pen or a
+//!    handle lying on the table, whose side normals give no top-down hand).
 //! 4. **Placement and deepening.** In the hand frame (origin `p`), only
 //!    points in the finger-width slab `|y| ≤ h/2 + m` matter, from one
 //!    finger length behind `p` (farther obstacles on the approach are left
@@ -62,6 +66,19 @@
 //!    for `z·n < 0`,
 //!    `b ≤ (h(p) + min((c ∓ (w/2 + t))·x·n) − (h_f/2)|y·n| − clearance)/(−z·n) − L`;
 //!    a grasp so capped needs only `min_support_depth_m` of depth.
+//!    When the hand open to `W` finds no content (a neighbour, or a tilted
+//!    hand's fingertip near the support, stops it first), it starts once
+//!    more pre-shaped to the target under the pads: `c`, `w` from their
+//!    extent along `x` plus `width_margin_m` a side.
+//!    With a part of an object asked for (one with other parts in the
+//!    catalogue, or any object outside it): let `z_t` be the deepest
+//!    target point under the pads between the fingers; when at least
+//!    three points of *another part* (region points farther than 4 mm from
+//!    every target point: not the part's own edge mislabelled by the mask)
+//!    lie there deeper than `z_t + part_overrun_m`, the fingertips stop at
+//!    `b + L ≤ z_t + part_overrun_m` (the pads would meet that other part
+//!    first: a bowl's body under its rim) and the grasp needs only
+//!    `min_part_depth_m` of depth.
 //! 5. **Contacts**, the way the judge of a real trial closes the pads: at
 //!    each jaw the content inside the pad's footprint (`|y| ≤ h/2`) within
 //!    `contact_band_m` of its extreme `x` is the contact patch. Its

@@ -3,7 +3,9 @@
 //! - **Grasp**: the grasp is judged ([`crate::judge`]); on success the item
 //!   is attached to the gripper and lifted straight up by `lift_m` (the lift
 //!   is checked in four steps: item and gripper must not hit anything, e.g.
-//!   the shelf above).
+//!   the shelf above). A container lifted so carries what lies in it
+//!   ([`ObjectStatus::Carried`]): it moves with it, settles with it when
+//!   it is put down, and goes to the user with it.
 //! - **Place**: the item moves with the gripper to the release pose (it must
 //!   not be inside anything there), is released, levelled onto its nearest
 //!   resting orientation and dropped straight down onto whatever is below:
