@@ -864,16 +864,7 @@ impl LangGrasp {
     ) -> Option<Isometry3<f32>> {
         let shape = h.shape.as_ref()?;
         let g = &h.grasp_world;
-        let boxes = self.gripper.boxes(g.width_m, g.depth_m);
-        let mut hand: Vec<Point3<f32>> = Vec::new();
-        for b in [&boxes.left_finger, &boxes.right_finger, &boxes.palm] {
-            for i in [-1.0f32, 0.0, 1.0] {
-                for j in [-1.0f32, 0.0, 1.0] {
-                    let e = b.half_extents;
-                    hand.push(b.center + Vector3::new(i * e.x, j * e.y, -e.z));
-                }
-            }
-        }
+        let hand = gripper_samples(&self.gripper, g);
         let mut candidates = Vec::new();
         let mut standoff = HANDOVER_STANDOFF_M;
         while standoff >= HANDOVER_MIN_STANDOFF_M - 1e-6 {
@@ -1197,6 +1188,24 @@ const LIFT_MARGIN_M: f32 = 0.01;
 /// Cell size of the release height map, metres.
 const PLACE_CELL_M: f32 = 0.01;
 
+/// Corners, edge and face centres of the fingers and the palm of `gripper`
+/// opened for `g` (grasp frame): what must stay clear of what is seen.
+fn gripper_samples(gripper: &Gripper, g: &Grasp) -> Vec<Point3<f32>> {
+    let boxes = gripper.boxes(g.width_m, g.depth_m);
+    let mut out = Vec::with_capacity(81);
+    for b in [&boxes.left_finger, &boxes.right_finger, &boxes.palm] {
+        let e = b.half_extents;
+        for i in [-1.0f32, 0.0, 1.0] {
+            for j in [-1.0f32, 0.0, 1.0] {
+                for k in [-1.0f32, 0.0, 1.0] {
+                    out.push(b.center + Vector3::new(i * e.x, j * e.y, k * e.z));
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Plans a release of the held item `h` over `area`, looking at `frame`
 /// (see [`crate::placing`]). `None` when nothing is known of the item's
 /// shape or no spot was found: the caller falls back to the area's centre.
@@ -1238,18 +1247,7 @@ fn plan_release_on(
         .collect();
     // and the fingers and palm, kept above what is seen just as the tips
     // are (a wall or a tall neighbour beside the spot)
-    let boxes = gripper.boxes(g.width_m, g.depth_m);
-    for b in [&boxes.left_finger, &boxes.right_finger, &boxes.palm] {
-        for i in [-1.0f32, 0.0, 1.0] {
-            for j in [-1.0f32, 0.0, 1.0] {
-                for k in [-1.0f32, 0.0, 1.0] {
-                    let e = b.half_extents;
-                    let local = b.center + Vector3::new(i * e.x, j * e.y, k * e.z);
-                    tips.push(g.pose * local);
-                }
-            }
-        }
-    }
+    tips.extend(gripper_samples(gripper, g).iter().map(|q| g.pose * q));
     plan_release(shape, &g.pose, &tips, area, &map, clearance_m, PLACE_CELL_M)
         .map(|r| r.gripper_pose)
 }

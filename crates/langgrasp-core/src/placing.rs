@@ -300,25 +300,27 @@ impl HeightMap {
                 max_z[c] = p.z;
             }
         }
-        let mut dilated = max_z.clone();
-        for y in 0..ny {
-            for x in 0..nx {
-                let mut m = f32::NEG_INFINITY;
-                for yy in y.saturating_sub(1)..(y + 2).min(ny) {
-                    for xx in x.saturating_sub(1)..(x + 2).min(nx) {
-                        m = m.max(max_z[yy * nx + xx]);
-                    }
-                }
-                dilated[y * nx + x] = m;
-            }
-        }
-        HeightMap {
+        let mut map = HeightMap {
             origin: lo,
             cell_m,
             nx,
             ny,
-            max_z: dilated,
+            max_z,
+        };
+        map.dilate(1);
+        map
+    }
+
+    /// The highest of `src` (laid out as this map) within `r` cells of
+    /// cell `(x, y)`.
+    fn window_max(&self, src: &[f32], x: usize, y: usize, r: usize) -> f32 {
+        let mut m = f32::NEG_INFINITY;
+        for yy in y.saturating_sub(r)..(y + r + 1).min(self.ny) {
+            for xx in x.saturating_sub(r)..(x + r + 1).min(self.nx) {
+                m = m.max(src[yy * self.nx + xx]);
+            }
         }
+        m
     }
 
     /// Raises the cells within two of the one under `p` to at least `z`:
@@ -342,21 +344,13 @@ impl HeightMap {
     /// edge of a shelf whose board the camera cannot see) is taken to go on
     /// into it.
     pub fn fill_unseen(&mut self, radius: usize) {
-        let r = radius as i64;
         let src = self.max_z.clone();
-        for y in 0..self.ny as i64 {
-            for x in 0..self.nx as i64 {
-                let k = y as usize * self.nx + x as usize;
-                if src[k] > f32::NEG_INFINITY {
-                    continue;
+        for y in 0..self.ny {
+            for x in 0..self.nx {
+                let k = y * self.nx + x;
+                if src[k] == f32::NEG_INFINITY {
+                    self.max_z[k] = self.window_max(&src, x, y, radius);
                 }
-                let mut m = f32::NEG_INFINITY;
-                for yy in (y - r).max(0)..(y + r + 1).min(self.ny as i64) {
-                    for xx in (x - r).max(0)..(x + r + 1).min(self.nx as i64) {
-                        m = m.max(src[yy as usize * self.nx + xx as usize]);
-                    }
-                }
-                self.max_z[k] = m;
             }
         }
     }
@@ -364,17 +358,10 @@ impl HeightMap {
     /// Raises every cell to the highest within `radius` cells of it: a
     /// margin around everything on the map.
     pub fn dilate(&mut self, radius: usize) {
-        let r = radius as i64;
         let src = self.max_z.clone();
-        for y in 0..self.ny as i64 {
-            for x in 0..self.nx as i64 {
-                let mut m = f32::NEG_INFINITY;
-                for yy in (y - r).max(0)..(y + r + 1).min(self.ny as i64) {
-                    for xx in (x - r).max(0)..(x + r + 1).min(self.nx as i64) {
-                        m = m.max(src[yy as usize * self.nx + xx as usize]);
-                    }
-                }
-                self.max_z[y as usize * self.nx + x as usize] = m;
+        for y in 0..self.ny {
+            for x in 0..self.nx {
+                self.max_z[y * self.nx + x] = self.window_max(&src, x, y, radius);
             }
         }
     }
