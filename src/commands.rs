@@ -195,7 +195,8 @@ fn print_report(report: &ExecutionReport) {
     }
 }
 
-/// Writes `stepN_action_object.png` (overlay) and `.ply` per step that looked at the scene.
+/// Writes `stepN_action_object.png` (overlay) and `.ply` per step that looked at the scene
+/// (`…_failed.png` / `.ply` for a failed step, with the grasps it ranked).
 fn write_pictures(
     config: &Config,
     report: &ExecutionReport,
@@ -209,10 +210,21 @@ fn write_pictures(
     let element = StructuringElement::new(shape, config.localizer.kernel_size_px)?;
     let mut written = Vec::new();
     for s in &report.steps {
-        let Some(r) = s.result() else { continue };
-        let Some(det) = &r.detection else { continue };
+        // a failed step that had looked is drawn too, with the grasps it
+        // ranked (the ones the arm could not hold among them)
+        let (det, grasps, tag) = match (s.result(), s.failure()) {
+            (Some(r), _) => match &r.detection {
+                Some(d) => (d, &r.alternatives, ""),
+                None => continue,
+            },
+            (None, Some(f)) => match &f.detection {
+                Some(d) => (&**d, &f.grasps, "_failed"),
+                None => continue,
+            },
+            _ => continue,
+        };
         let stem = format!(
-            "step{}_{}_{}",
+            "step{}_{}_{}{tag}",
             s.step.step,
             s.step.action,
             s.step.target.object.replace(' ', "_")
@@ -223,7 +235,7 @@ fn write_pictures(
             &det.frame.intrinsics,
             Some(&det.segment.mask),
             Some(&dilated),
-            &r.alternatives,
+            grasps,
             &config.gripper,
         );
         let png = out.join(format!("{stem}.png"));
@@ -235,7 +247,7 @@ fn write_pictures(
             &mut f,
             &det.localization.region,
             ctx,
-            &r.alternatives,
+            grasps,
             &config.gripper,
         )?;
         written.push(png.display().to_string());

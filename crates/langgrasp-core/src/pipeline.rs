@@ -193,6 +193,12 @@ pub struct StepFailure {
     pub stage: Stage,
     /// The error.
     pub error: Error,
+    /// What the step had localized before it failed (a grasp the arm could
+    /// not hold), for pictures of the failure; `None` when it failed
+    /// before (or without) looking.
+    pub detection: Option<Box<Detection>>,
+    /// The grasps it had ranked, best first (the executed ones among them).
+    pub grasps: Vec<Grasp>,
 }
 
 impl std::fmt::Display for StepFailure {
@@ -395,7 +401,12 @@ struct Held {
 }
 
 fn fail(stage: Stage, error: Error) -> StepFailure {
-    StepFailure { stage, error }
+    StepFailure {
+        stage,
+        error,
+        detection: None,
+        grasps: Vec::new(),
+    }
 }
 
 impl LangGrasp {
@@ -641,20 +652,29 @@ impl LangGrasp {
             camera_position: Point3::origin(),
             user_position: Some(world_to_cam * user),
         };
+        // a failure from here on carries what was seen and ranked
+        let seen = |f: StepFailure, ranked: &[Grasp]| StepFailure {
+            detection: Some(Box::new(det.clone())),
+            grasps: ranked.to_vec(),
+            ..f
+        };
         let mut grasps = self
             .detector
             .detect(&det.localization, &intent)
-            .map_err(|e| fail(Stage::Detect, e))?;
+            .map_err(|e| seen(fail(Stage::Detect, e), &[]))?;
         self.emit(PipelineEvent::GraspsDetected {
             step: step.step,
             count: grasps.len(),
         });
         if grasps.is_empty() {
-            return Err(fail(
-                Stage::Detect,
-                Error::NoGrasp {
-                    reason: format!("no collision-free grasp on '{}'", step.target.object),
-                },
+            return Err(seen(
+                fail(
+                    Stage::Detect,
+                    Error::NoGrasp {
+                        reason: format!("no collision-free grasp on '{}'", step.target.object),
+                    },
+                ),
+                &[],
             ));
         }
         let target = GraspTarget {
@@ -697,7 +717,7 @@ impl LangGrasp {
                 .unwrap_or(Error::NoGrasp {
                     reason: "no grasp passed the safety check".into(),
                 });
-            return Err(fail(Stage::Safety, v));
+            return Err(seen(fail(Stage::Safety, v), &grasps));
         }
         // Execute the best safe grasp; a grasp that closed without holding
         // the item (slipped, missed, wrong part: what a gripper's width
@@ -724,15 +744,15 @@ impl LangGrasp {
                 }) => {
                     last_failure = Some(Error::ArmFailed { action, failure });
                 }
-                Err(e @ Error::Safety(_)) => return Err(fail(Stage::Safety, e)),
-                Err(e) => return Err(fail(Stage::Arm, e)),
+                Err(e @ Error::Safety(_)) => return Err(seen(fail(Stage::Safety, e), &grasps)),
+                Err(e) => return Err(seen(fail(Stage::Arm, e), &grasps)),
             }
         }
         let Some((idx, grasp_world, report)) = executed else {
             let e = last_failure.unwrap_or(Error::NoGrasp {
                 reason: "no grasp attempt was made".into(),
             });
-            return Err(fail(Stage::Arm, e));
+            return Err(seen(fail(Stage::Arm, e), &grasps));
         };
         // picked up again: no longer where this run put it
         self.placed_items()

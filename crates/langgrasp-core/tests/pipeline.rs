@@ -214,6 +214,7 @@ fn an_object_not_in_view_is_a_segment_failure_and_nothing_moves() {
     assert_eq!(step.step, 1);
     assert_eq!(f.stage, Stage::Segment);
     assert!(matches!(f.error, Error::NotInView { ref object, .. } if object == "hammer"));
+    assert!(f.detection.is_none() && f.grasps.is_empty());
     assert!(matches!(report.steps[2].outcome, StepOutcome::Skipped));
     assert!(r.arm.commands().is_empty());
 }
@@ -299,6 +300,13 @@ fn an_arm_failure_stops_the_plan() {
         }
     ));
     assert!(matches!(report.steps[2].outcome, StepOutcome::Skipped));
+    // the failure keeps what was seen and the grasps ranked, for pictures
+    let det = f
+        .detection
+        .as_ref()
+        .expect("the failed grasp step had looked");
+    assert!(!det.localization.region.is_empty());
+    assert!(!f.grasps.is_empty());
     // the failed grasp and then a stop; never the handover
     let names: Vec<_> = r.arm.commands().iter().map(|c| c.name()).collect();
     assert_eq!(names, ["grasp", "stop"]);
@@ -328,6 +336,7 @@ fn no_grasp_is_a_detect_failure() {
     let (_, f) = report.first_failure().unwrap();
     assert_eq!(f.stage, Stage::Detect);
     assert!(matches!(f.error, Error::NoGrasp { .. }));
+    assert!(f.detection.is_some() && f.grasps.is_empty());
     assert!(arm.commands().is_empty());
 }
 
