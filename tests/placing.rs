@@ -10,7 +10,6 @@ use langgrasp_core::{Plan, SceneKind};
 /// must not be dropped onto (or into) the first: before the release
 /// planner, the second release at the container's centre hit the first.
 fn two_into(container: &str, first: &str, second: &str, seeds: std::ops::Range<u64>) {
-    let config = Config::default();
     let plan = Plan::from_json(&format!(
         r#"{{"version":1,"task":"put both in the {container}","steps":[
         {{"step":1,"action":"grasp","target":{{"object":"{first}"}}}},
@@ -26,10 +25,9 @@ fn two_into(container: &str, first: &str, second: &str, seeds: std::ops::Range<u
             seed,
             [first, second, container, "pen", "mug"],
         );
-        let Ok(session) = SimSession::new(&config, &spec, SimSession::offline_parser()) else {
+        let Some((report, session)) = run(&spec, &plan) else {
             continue;
         };
-        let report = session.execute(&plan).unwrap();
         // Grasp failures are the detector's business; this test is about
         // the places of trials whose grasps held.
         let grasps_held = [0usize, 2]
@@ -79,8 +77,9 @@ fn items_in_a_basket_avoid_its_handle() {
     two_into("basket", "orange", "apple", 0..6);
 }
 
-/// The statuses and last place of each item after `plan` on `spec`, or
-/// `None` when the scene cannot be laid out.
+/// `plan` executed on a session of `spec` with the default config: the
+/// report and the session (its world), or `None` when the scene cannot be
+/// laid out.
 fn run(
     spec: &SceneSpec,
     plan: &Plan,

@@ -885,47 +885,44 @@ impl LangGrasp {
         let shape = h.shape.as_ref()?;
         let g = &h.grasp_world;
         let hand = gripper_samples(&self.gripper, g);
-        let mut candidates = Vec::new();
-        let mut standoff = HANDOVER_STANDOFF_M;
-        while standoff >= HANDOVER_MIN_STANDOFF_M - 1e-6 {
-            candidates.push(handover_pose(h, user, standoff));
-            standoff -= 0.05;
-        }
+        let steps = ((HANDOVER_STANDOFF_M - HANDOVER_MIN_STANDOFF_M) / HANDOVER_STANDOFF_STEP_M)
+            .round() as usize;
+        let candidates: Vec<Isometry3<f32>> = (0..=steps)
+            .map(|i| {
+                handover_pose(
+                    h,
+                    user,
+                    HANDOVER_STANDOFF_M - i as f32 * HANDOVER_STANDOFF_STEP_M,
+                )
+            })
+            .collect();
         let reach = shape
             .footprint
             .iter()
             .map(|p| (p - g.center().xy()).norm())
             .fold(0.0f32, f32::max)
             + self.gripper.max_opening_m;
-        let (mut lo, mut hi) = (
-            Point2::new(f32::INFINITY, f32::INFINITY),
-            Point2::new(f32::NEG_INFINITY, f32::NEG_INFINITY),
+        let (lo, hi) = crate::placing::xy_bounds(
+            candidates
+                .iter()
+                .map(|c| Point2::from(c.translation.vector.xy())),
         );
-        for c in &candidates {
-            let t = c.translation.vector.xy();
-            lo = lo.inf(&Point2::from(t));
-            hi = hi.sup(&Point2::from(t));
-        }
-        let (lo, hi) = (lo - Vector2::repeat(reach), hi + Vector2::repeat(reach));
+        let (lo, hi) = (
+            Point2::from(lo) - Vector2::repeat(reach),
+            Point2::from(hi) + Vector2::repeat(reach),
+        );
         let floor = shape.bottom_z.min(user.z) - 0.05;
         let mut map = HeightMap::from_frame(frame, lo, hi, floor, user.z + 1.0, PLACE_CELL_M);
         map.fill_unseen(HANDOVER_BLIND_CELLS);
         // what the camera did not see of the item itself
         map.dilate(HANDOVER_MARGIN_CELLS);
-        for item in self.placed_items().iter() {
-            for p in &item.footprint {
-                map.raise(p, item.top_z);
-            }
-        }
+        stamp_placed(&mut map, &self.placed_items());
         // the least gap between the item or the gripper and what is under
         // them; the first candidate with the clearance wins, else the
         // roomiest
         let gap = |pose: &Isometry3<f32>| {
             let moved = pose * g.pose.inverse();
-            let item = shape.footprint.iter().map(|p| {
-                let q = moved * Point3::new(p.x, p.y, shape.bottom_z);
-                q.z - map.at(&q.xy())
-            });
+            let item = shape.moved_footprint(&moved).map(|q| q.z - map.at(&q.xy()));
             let grip = hand.iter().map(|q| {
                 let w = pose * q;
                 w.z - map.at(&w.xy())
@@ -1151,11 +1148,7 @@ impl LangGrasp {
             let bottom = moved * Point3::new(shape.centre.x, shape.centre.y, shape.bottom_z);
             self.placed_items().push(PlacedItem {
                 object: h.object.clone(),
-                footprint: shape
-                    .footprint
-                    .iter()
-                    .map(|p| (moved * Point3::new(p.x, p.y, shape.bottom_z)).xy())
-                    .collect(),
+                footprint: shape.moved_footprint(&moved).map(|q| q.xy()).collect(),
                 top_z: bottom.z + (shape.top_z - shape.bottom_z),
             });
         }
@@ -1176,6 +1169,8 @@ impl LangGrasp {
 const HANDOVER_STANDOFF_M: f32 = 0.2;
 /// Nearest an item is held to the user's hand, metres.
 const HANDOVER_MIN_STANDOFF_M: f32 = 0.05;
+/// Step between the standoffs tried, metres.
+const HANDOVER_STANDOFF_STEP_M: f32 = 0.05;
 /// Least gap between a handed-over item (and the gripper) and what is seen
 /// under it, metres.
 const HANDOVER_CLEARANCE_M: f32 = 0.02;
@@ -1207,6 +1202,15 @@ const MIN_LIFT_M: f32 = 0.005;
 const LIFT_MARGIN_M: f32 = 0.01;
 /// Cell size of the release height map, metres.
 const PLACE_CELL_M: f32 = 0.01;
+
+/// Raises `map` under every item this run put down to its top.
+fn stamp_placed(map: &mut HeightMap, placed: &[PlacedItem]) {
+    for item in placed {
+        for p in &item.footprint {
+            map.raise(p, item.top_z);
+        }
+    }
+}
 
 /// Corners, edge and face centres of the fingers and the palm of `gripper`
 /// opened for `g` (grasp frame): what must stay clear of what is seen.
@@ -1254,11 +1258,7 @@ fn plan_release_on(
         area.floor_z + PLACE_REACH_M,
         PLACE_CELL_M,
     );
-    for item in placed {
-        for p in &item.footprint {
-            map.raise(p, item.top_z);
-        }
-    }
+    stamp_placed(&mut map, placed);
     let g = &h.grasp_world;
     let half = 0.5 * g.width_m;
     let mut tips: Vec<Point3<f32>> = [-half, half]

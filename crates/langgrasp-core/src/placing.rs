@@ -69,6 +69,18 @@ pub(crate) struct ItemShape {
 }
 
 impl ItemShape {
+    /// The footprint points at the item's bottom height after the rigid
+    /// `motion` (world frame): where the item is once the gripper that
+    /// holds it has moved by `motion`.
+    pub fn moved_footprint<'a>(
+        &'a self,
+        motion: &'a Isometry3<f32>,
+    ) -> impl Iterator<Item = Point3<f32>> + 'a {
+        self.footprint
+            .iter()
+            .map(move |p| motion * Point3::new(p.x, p.y, self.bottom_z))
+    }
+
     /// The shape of an item from its seen world points and the height of
     /// the surface it stands on (`None`: its lowest seen point).
     pub fn from_points(points: &[Point3<f32>], support_z: Option<f32>) -> Option<Self> {
@@ -327,8 +339,7 @@ impl HeightMap {
     /// an item known to be there (the map's own one-cell dilation, and one
     /// more for the side of it the camera did not see).
     pub fn raise(&mut self, p: &Point2<f32>, z: f32) {
-        let cx = ((p.x - self.origin.x) / self.cell_m).floor() as i64;
-        let cy = ((p.y - self.origin.y) / self.cell_m).floor() as i64;
+        let (cx, cy) = self.cell_xy(p);
         for y in (cy - 2).max(0)..(cy + 3).min(self.ny as i64) {
             for x in (cx - 2).max(0)..(cx + 3).min(self.nx as i64) {
                 let k = y as usize * self.nx + x as usize;
@@ -366,23 +377,29 @@ impl HeightMap {
         }
     }
 
+    /// Grid coordinates of the cell under `p` (off the map when outside
+    /// `0..nx`, `0..ny`).
+    fn cell_xy(&self, p: &Point2<f32>) -> (i64, i64) {
+        (
+            ((p.x - self.origin.x) / self.cell_m).floor() as i64,
+            ((p.y - self.origin.y) / self.cell_m).floor() as i64,
+        )
+    }
+
     /// Index of the cell under `p`, `None` off the map.
     pub fn cell(&self, p: &Point2<f32>) -> Option<usize> {
-        let cx = ((p.x - self.origin.x) / self.cell_m).floor();
-        let cy = ((p.y - self.origin.y) / self.cell_m).floor();
-        (cx >= 0.0 && cy >= 0.0 && cx < self.nx as f32 && cy < self.ny as f32)
+        if !(p.x.is_finite() && p.y.is_finite()) {
+            return None;
+        }
+        let (cx, cy) = self.cell_xy(p);
+        (cx >= 0 && cy >= 0 && cx < self.nx as i64 && cy < self.ny as i64)
             .then(|| cy as usize * self.nx + cx as usize)
     }
 
     /// Highest seen point of the cell under `p` (`-∞` when none was seen or
     /// `p` is off the map).
     pub fn at(&self, p: &Point2<f32>) -> f32 {
-        let cx = ((p.x - self.origin.x) / self.cell_m).floor();
-        let cy = ((p.y - self.origin.y) / self.cell_m).floor();
-        if !(cx >= 0.0 && cy >= 0.0 && cx < self.nx as f32 && cy < self.ny as f32) {
-            return f32::NEG_INFINITY;
-        }
-        self.max_z[cy as usize * self.nx + cx as usize]
+        self.cell(p).map_or(f32::NEG_INFINITY, |k| self.max_z[k])
     }
 }
 
@@ -471,8 +488,7 @@ fn keep_out(area: &PlaceArea, map: &HeightMap) -> Option<Vec<bool>> {
     let mut out = vec![false; map.nx * map.ny];
     let reach = (r / map.cell_m).ceil() as i64 + 1;
     for p in &area.keep_clear {
-        let cx = ((p.x - map.origin.x) / map.cell_m).floor() as i64;
-        let cy = ((p.y - map.origin.y) / map.cell_m).floor() as i64;
+        let (cx, cy) = map.cell_xy(p);
         for y in (cy - reach).max(0)..(cy + reach + 1).min(map.ny as i64) {
             for x in (cx - reach).max(0)..(cx + reach + 1).min(map.nx as i64) {
                 let centre = map.origin
@@ -544,15 +560,18 @@ pub(crate) fn plan_release(
                     if !area.admits(&c) {
                         continue;
                     }
-                    if strict
-                        && let Some(b) = &blocked
-                        && rel.iter().any(|r| map.cell(&(c + r)).is_some_and(|k| b[k]))
-                    {
-                        continue;
-                    }
+                    // the highest seen under the footprint; in the strict pass
+                    // no footprint cell may be kept clear
                     let mut rest = area.floor_z;
+                    let mut kept_out = false;
                     for r in &rel {
-                        rest = rest.max(map.at(&(c + r)));
+                        if let Some(k) = map.cell(&(c + r)) {
+                            rest = rest.max(map.max_z[k]);
+                            kept_out |= strict && blocked.as_ref().is_some_and(|b| b[k]);
+                        }
+                    }
+                    if kept_out {
+                        continue;
                     }
                     // The item's bottom goes to rest + clearance; each fingertip
                     // keeps its height above the item's bottom.
@@ -624,6 +643,18 @@ mod tests {
         }
         let depth = DepthImage::from_metres(w, h, &metres, 0.001).unwrap();
         RgbdFrame::new(RgbImage::new(w, h), depth, k, cam_to_world).unwrap()
+    }
+
+    /// The 1 cm height map of `frame` over ±0.2 m, heights −0.01 … 0.3 m.
+    fn map_of(frame: &RgbdFrame) -> HeightMap {
+        HeightMap::from_frame(
+            frame,
+            Point2::new(-0.2, -0.2),
+            Point2::new(0.2, 0.2),
+            -0.01,
+            0.3,
+            0.01,
+        )
     }
 
     fn square_item(c: Point2<f32>, half: f32) -> Vec<Point3<f32>> {
@@ -727,14 +758,7 @@ mod tests {
     fn a_blind_spot_next_to_something_tall_is_taken_as_tall() {
         // a 20 cm block at x > 0.05 on a floor at 2 cm
         let frame = frame_of(|x, _| if x > 0.05 { 0.2 } else { 0.02 });
-        let mut map = HeightMap::from_frame(
-            &frame,
-            Point2::new(-0.2, -0.2),
-            Point2::new(0.2, 0.2),
-            -0.01,
-            0.3,
-            0.01,
-        );
+        let mut map = map_of(&frame);
         // blind columns of cells: x in [0.0, 0.04) next to the block (its
         // dilated edge is the cell at x = 0.04), and x in [-0.18, -0.15) far
         // from it
@@ -770,14 +794,7 @@ mod tests {
     fn a_raised_cell_is_taken_as_occupied() {
         // nothing seen: an item this run put down is stamped onto the map
         let frame = frame_of(|_, _| 0.0);
-        let mut map = HeightMap::from_frame(
-            &frame,
-            Point2::new(-0.2, -0.2),
-            Point2::new(0.2, 0.2),
-            -0.01,
-            0.3,
-            0.01,
-        );
+        let mut map = map_of(&frame);
         let p = Point2::new(0.05, 0.05);
         assert!(map.at(&p) < 0.01);
         map.raise(&p, 0.08);
@@ -801,14 +818,7 @@ mod tests {
         let grasp = Isometry3::translation(0.0, 0.0, 0.05);
         let tips = [Point3::new(0.05, 0.0, 0.01)];
         let area = PlaceArea::around(&Point3::origin(), 0.02);
-        let map = HeightMap::from_frame(
-            &frame,
-            Point2::new(-0.2, -0.2),
-            Point2::new(0.2, 0.2),
-            -0.01,
-            0.3,
-            0.01,
-        );
+        let map = map_of(&frame);
         let r = plan_release(&item, &grasp, &tips, &area, &map, 0.02, 0.01).unwrap();
         // A yaw that swings the fingertip away from the wall is chosen.
         let (_, _, yaw) = r.gripper_pose.rotation.euler_angles();

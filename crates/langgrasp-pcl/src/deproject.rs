@@ -652,6 +652,28 @@ const BLOCK: usize = 4;
 /// `BLOCK` writes and for the 16-lane ones of [`wide::spans`].
 const SPARE: usize = 16;
 
+/// Reserves `cap` more elements of the points, the pixel indices and (with
+/// `with_target`) the target indices, and returns their lengths before the
+/// spans are written: the kernels write into the spare capacity from there.
+fn reserve_spans(
+    points: &mut Vec<Point3<f32>>,
+    pixels: &mut Vec<u32>,
+    target: &mut Option<Vec<u32>>,
+    cap: usize,
+    with_target: bool,
+) -> (usize, usize, usize) {
+    points.reserve(cap);
+    pixels.reserve(cap);
+    if with_target && let Some(t) = target.as_mut() {
+        t.reserve(cap);
+    }
+    (
+        points.len(),
+        pixels.len(),
+        target.as_ref().map_or(0, Vec::len),
+    )
+}
+
 /// The unfiltered span loop: every span is cut into maximal stretches of
 /// accepted depth, found 64 pixels at a time from a validity bit mask, and
 /// each stretch is written with exact-size bulk stores into capacity
@@ -681,17 +703,11 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
         target,
     } = out;
     let cap = runs.count() + SPARE;
-    points.reserve(cap);
-    pixels.reserve(cap);
-    let (n0, x0) = (points.len(), pixels.len());
+    let (n0, x0, t0) = reserve_spans(points, pixels, target, cap, TARGET);
     let pts = &mut points.spare_capacity_mut()[..cap];
     let pxs = &mut pixels.spare_capacity_mut()[..cap];
-    let t0 = target.as_ref().map_or(0, Vec::len);
     let tgs: &mut [MaybeUninit<u32>] = match target.as_mut() {
-        Some(t) if TARGET => {
-            t.reserve(cap);
-            &mut t.spare_capacity_mut()[..cap]
-        }
+        Some(t) if TARGET => &mut t.spare_capacity_mut()[..cap],
         _ => &mut [],
     };
     let cols: &[[u8; 3]] = if COLOR { raw.as_chunks::<3>().0 } else { &[] };
@@ -1055,15 +1071,9 @@ mod wide {
             ..
         } = out;
         let cap = runs.count() + SPARE;
-        points.reserve(cap);
-        pixels.reserve(cap);
-        let (n0, x0) = (points.len(), pixels.len());
-        let t0 = target.as_ref().map_or(0, Vec::len);
+        let (n0, x0, t0) = super::reserve_spans(points, pixels, target, cap, TARGET);
         let tgs = match target.as_mut() {
-            Some(t) if TARGET => {
-                t.reserve(cap);
-                t.spare_capacity_mut()[..cap].as_mut_ptr().cast::<i32>()
-            }
+            Some(t) if TARGET => t.spare_capacity_mut()[..cap].as_mut_ptr().cast::<i32>(),
             _ => std::ptr::null_mut(),
         };
         let pts = points.spare_capacity_mut()[..cap]

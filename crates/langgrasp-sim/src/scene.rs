@@ -176,6 +176,13 @@ fn fixture(kind: FixtureKind, lo: [f32; 3], hi: [f32; 3], color: [u8; 3]) -> Fix
     }
 }
 
+/// The cabinet's outer footprint on the table: `((x_front, x_back),
+/// half-width)`, boards included, metres.
+pub(crate) fn cabinet_footprint_m() -> ((f32, f32), f32) {
+    let (x0, x1) = CABINET_X_M;
+    ((x0 - BOARD_M, x1 + BOARD_M), CABINET_HALF_WIDTH_M + BOARD_M)
+}
+
 /// The fixed boxes of a platform: the table, and for the cabinet its boards.
 pub fn fixtures(kind: SceneKind) -> Vec<Fixture> {
     let mut f = vec![fixture(
@@ -185,10 +192,9 @@ pub fn fixtures(kind: SceneKind) -> Vec<Fixture> {
         [120, 96, 74],
     )];
     if kind == SceneKind::Cabinet {
-        let (x0, x1) = CABINET_X_M;
-        let (w, t) = (CABINET_HALF_WIDTH_M, BOARD_M);
+        let (x1, w, t) = (CABINET_X_M.1, CABINET_HALF_WIDTH_M, BOARD_M);
         let col = [205, 200, 190];
-        let (xf, xb) = (x0 - t, x1 + t);
+        let ((xf, xb), _) = cabinet_footprint_m();
         for z in [0.0f32, 0.30, 0.60] {
             f.push(fixture(
                 FixtureKind::Shelf,

@@ -506,12 +506,11 @@ impl SimWorld {
 /// Whether `(x, y)` lies on the cabinet's footprint (grown by `margin_m`)
 /// in a cabinet scene.
 fn in_cabinet(kind: SceneKind, x: f32, y: f32, margin_m: f32) -> bool {
-    let (x0, x1) = scene::CABINET_X_M;
-    let (w, t) = (scene::CABINET_HALF_WIDTH_M, scene::BOARD_M);
+    let ((xf, xb), half) = scene::cabinet_footprint_m();
     kind == SceneKind::Cabinet
-        && x >= x0 - t - margin_m
-        && x <= x1 + t + margin_m
-        && y.abs() <= w + t + margin_m
+        && x >= xf - margin_m
+        && x <= xb + margin_m
+        && y.abs() <= half + margin_m
 }
 
 // ---------------------------------------------------------- settling
