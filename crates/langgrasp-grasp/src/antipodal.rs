@@ -86,8 +86,9 @@
 //!    contact point (their centroid) and normal (their mean, with the lean
 //!    along `z` taken out: the camera sees the side of a round item up to
 //!    its silhouette, whose normals lean toward the palm, while the pad
-//!    meets the extreme, level with `x`; not when the extreme is at the
-//!    fingertips, where the pad's edge meets a still-widening item). A jaw
+//!    meets the extreme, level with `x`; not when the extreme is within
+//!    3 mm of the fingertips, where the pad's edge meets a still-widening
+//!    item: a pen on the table, widest 4 mm above them, is met level). A jaw
 //!    is *seen* when some side-facing normal is within 45° of its outward
 //!    direction. A round item goes on past what was seen by `r·(1 − cos θ)`
 //!    (`θ` the smallest angle between a contact normal and the jaw's
@@ -100,8 +101,10 @@
 //!    face the other jaw (`max_inner_cos`: that finger would be inside the
 //!    object, behind the visible surface), a share of at least
 //!    `min_target_fraction` of the content and of each contact patch on
-//!    the target (mask edges are where segmentation and dilation mislabel
-//!    points), content ending at least `m + 0.5 mm` inside both fingers
+//!    the target, a point within 4 mm of a target point counting as the
+//!    target's (mask edges are where segmentation and dilation mislabel
+//!    points: on a thin part, a scissors loop or a screwdriver's shaft,
+//!    half of what the camera sees of it), content ending at least `m + 0.5 mm` inside both fingers
 //!    (content up to a finger goes on past it: an edge pinched across),
 //!    no unseen jaw whose contacts are the deep end of the content (a face
 //!    met head-on and running along the closing axis: nothing there for
@@ -168,8 +171,12 @@ const TOP_DOWN_COS: (f32, f32) = (0.5, 0.906);
 /// low item; a taller one is closed on from its sides), metres.
 const TOP_DOWN_MAX_HEIGHT_M: f32 = 0.04;
 /// A non-target point this far from every target point belongs to another
-/// part (nearer, it is the part's own edge mislabelled by the mask), metres.
+/// part or item (nearer, it is the target's own edge mislabelled by the
+/// mask), metres.
 const PART_GAP_M: f32 = 0.004;
+/// A jaw's extreme this near the fingertips (along the approach) is at
+/// them: the item may widen on past the pad's edge, metres.
+const LEVEL_TIP_M: f32 = 0.003;
 
 /// Weights of the score terms (they need not sum to 1; the score is
 /// divided by their sum).
@@ -622,10 +629,13 @@ struct Prepared {
     tree: Tree,
     /// What the camera saw to be free.
     free: Option<FreeSpace>,
-    /// With a part asked for, per work point: a non-target point farther
-    /// than [`PART_GAP_M`] from every target point (the rest of the object,
-    /// not the part's own mislabelled rim); empty otherwise.
-    other_part: Vec<bool>,
+    /// Per work point: a non-target point farther than [`PART_GAP_M`] from
+    /// every target point (another part of the object, or another item);
+    /// nearer ones are the target's own edge, mislabelled by the mask.
+    far: Vec<bool>,
+    /// A part of an object that has others is asked for: the fingertips
+    /// stop where it ends (step 4).
+    proper_part: bool,
 }
 
 /// A neighbour in a family's frame: along the closing axis, and along its
@@ -764,7 +774,9 @@ impl Prepared {
         // is the whole object; an object outside the catalogue is trusted)
         let proper_part = intent.part.is_some()
             && langgrasp_core::catalog::object(&intent.object).is_none_or(|o| o.parts.len() > 1);
-        let other_part = if proper_part {
+        let far = if work.points.len() == n_target {
+            vec![false; n_target]
+        } else {
             let ttree = build_tree(&work.points[..n_target]);
             let gap2 = PART_GAP_M * PART_GAP_M;
             work.points
@@ -778,8 +790,6 @@ impl Prepared {
                             > gap2
                 })
                 .collect()
-        } else {
-            Vec::new()
         };
         Ok(Some(Prepared {
             work: work.points,
@@ -790,7 +800,8 @@ impl Prepared {
             support,
             tree,
             free,
-            other_part,
+            far,
+            proper_part,
         }))
     }
 
@@ -1092,7 +1103,7 @@ impl Prepared {
         let mut b = 0.0f32;
         let mut capped = false;
         let mut part_capped = false;
-        let part_mode = !self.other_part.is_empty();
+        let part_mode = self.proper_part;
         let fw = g.finger_width_m * 0.5;
         let y = z.cross(&x);
         let (hp, xn, yn, zn) = match &self.support {
@@ -1159,11 +1170,7 @@ impl Prepared {
                         .filter(|q| {
                             under_pads(q)
                                 && q.z > stop
-                                && self
-                                    .other_part
-                                    .get(q.idx as usize)
-                                    .copied()
-                                    .unwrap_or(false)
+                                && self.far.get(q.idx as usize).copied().unwrap_or(false)
                         })
                         .count();
                     if beyond >= PART_BEYOND_POINTS && stop - l < b {
@@ -1231,7 +1238,7 @@ impl Prepared {
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
         for q in slab.iter().filter(|q| in_content(q)) {
             cnt += 1;
-            tcnt += usize::from((q.idx as usize) < self.n_target);
+            tcnt += usize::from(!self.far[q.idx as usize]);
             zmin = zmin.min(q.z);
             xsum += q.x;
             lo = lo.min(q.x);
@@ -1292,15 +1299,12 @@ impl Prepared {
         // that lean (along the approach) is left out of the contact normals,
         // unless the extreme is at the fingertips (the item still widens
         // there: the pad's edge meets it, at that lean)
-        let level = [
-            plo_z < tip - cfg.contact_band_m,
-            phi_z < tip - cfg.contact_band_m,
-        ];
+        let level = [plo_z < tip - LEVEL_TIP_M, phi_z < tip - LEVEL_TIP_M];
         for q in slab.iter().filter(|q| {
             (q.x - plo <= band || phi - q.x <= band) && q.y.abs() <= fw && in_content(q)
         }) {
             let raw = self.normals[q.idx as usize];
-            let tgt = (q.idx as usize) < self.n_target;
+            let tgt = !self.far[q.idx as usize];
             let side = raw.dot(&z).abs() < SIDE_COS;
             let along = raw.dot(&x);
             for (k, jaw) in jaws.iter_mut().enumerate() {

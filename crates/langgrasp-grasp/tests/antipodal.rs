@@ -593,3 +593,104 @@ fn a_thin_item_beside_a_neighbour_is_grasped_from_above() {
     assert!(g.width_m < gripper.max_opening_m - 0.01, "{g:?}");
     assert!(g.closing_axis().dot(&dir).abs() < 0.5, "{g:?}");
 }
+
+/// A pen lying on a shelf and pointing at a camera 25° above it: the camera
+/// sees its upper half and its sides down to the widest line, where the
+/// pads of a hand from above meet it, 4 mm above the fingertips. The
+/// normals seen there lean up only because the camera is above: the
+/// contacts are level, and the pen is grasped across its axis.
+#[test]
+fn a_pen_pointing_at_a_low_camera_is_grasped_across() {
+    let cam = Point3::new(0.0, -0.5, 0.23);
+    let (r, zc) = (0.0055f32, 0.006f32);
+    let mut pts = Vec::new();
+    for i in 0..48 {
+        let t = std::f32::consts::TAU * i as f32 / 48.0;
+        let n = Vector3::new(t.cos(), 0.0, t.sin());
+        for j in 0..=93 {
+            let p = Point3::new(r * t.cos(), -0.07 + 0.0015 * j as f32, zc + r * t.sin());
+            if n.dot(&(cam - p)) > 0.0 {
+                pts.push(p);
+            }
+        }
+    }
+    let pen = PointCloud::from_points(pts);
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.003);
+    let ctx = merge(&[&pen, &table]);
+    let loc = Localization {
+        region: pen.clone(),
+        context: Some(ctx.clone()),
+        target: Some((0..pen.len() as u32).collect()),
+    };
+    let mut it = intent("pen");
+    it.camera_position = cam;
+    let grasps = detector().detect(&loc, &it).unwrap();
+    assert!(!grasps.is_empty(), "no grasp on the pen");
+    assert_collision_free(&grasps, &ctx);
+    let g = &grasps[0];
+    assert!(g.closing_axis().dot(&Vector3::y()).abs() < 0.3, "{g:?}");
+    assert!(
+        between_fingers(g, &Gripper::default(), &pen.points).len() >= 5,
+        "{g:?}"
+    );
+}
+
+/// A 7 mm rod (a screwdriver's shaft, pointing at the camera) whose mask
+/// misses the outer 1.5 mm of each side, as a segmenter does on a part a
+/// few pixels wide: those points
+/// are the part's own edge, not another part, and the shaft is grasped.
+/// A neighbour's points are no target for all that: with the rod's
+/// points all unlabelled but a stub 3 cm away, no grasp closes on the rod.
+#[test]
+fn a_thin_part_is_grasped_despite_its_mislabelled_edges() {
+    let dir = Vector3::y();
+    let c = Point3::new(0.0, 0.0, 0.0035);
+    // (the lateral surface: its ends are some other part's business)
+    let rod = PointCloud::from_points(
+        cylinder_surface(c, dir, 0.0035, 0.1, 0.001)
+            .points
+            .into_iter()
+            .filter(|p| p.y.abs() < 0.0495)
+            .collect(),
+    );
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.003);
+    let ctx = merge(&[&rod, &table]);
+    let core: Vec<u32> = (0..rod.len() as u32)
+        .filter(|&i| rod.points[i as usize].x.abs() < 0.002)
+        .collect();
+    assert!(core.len() * 2 < rod.len(), "the mask keeps the minority");
+    let mut it = intent("screwdriver");
+    it.part = Some("shaft".into());
+    let loc = Localization {
+        region: rod.clone(),
+        context: Some(ctx.clone()),
+        target: Some(core),
+    };
+    let grasps = detector().detect(&loc, &it).unwrap();
+    assert!(!grasps.is_empty(), "no grasp on the shaft");
+    assert_collision_free(&grasps, &ctx);
+    assert!(grasps[0].closing_axis().dot(&dir).abs() < 0.3);
+    // only a stub 3 cm from the rod is the target: the rod is another item
+    let stub = box_surface(
+        Point3::new(0.045, 0.0, 0.005),
+        [Vector3::x(), Vector3::y(), Vector3::z()],
+        [0.01, 0.005, 0.005],
+        0.002,
+    );
+    let mut region = stub.clone();
+    region.points.extend_from_slice(&rod.points);
+    let loc = Localization {
+        region,
+        context: Some(merge(&[&stub, &rod, &table])),
+        target: Some((0..stub.len() as u32).collect()),
+    };
+    let grasps = detector().detect(&loc, &intent("box")).unwrap();
+    let gripper = Gripper::default();
+    for g in &grasps {
+        assert!(
+            between_fingers(g, &gripper, &rod.points).len() * 2
+                <= between_fingers(g, &gripper, &stub.points).len().max(1) * 2,
+            "a grasp closes mostly on the rod: {g:?}"
+        );
+    }
+}

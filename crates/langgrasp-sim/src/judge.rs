@@ -17,6 +17,9 @@
 //!    5 across the pad's width and one every [`PAD_ROW_SPACING_M`] along its
 //!    length (a coarser grid misses the 2 mm edge of a knife blade lying
 //!    between two rows, which a real pad touches).
+//!    Each hit's normal is the exact one of the piece it meets (the face
+//!    of a polyhedron, analytic on a capsule or cylinder): parry's ray cast
+//!    on those shapes runs GJK, whose normal can be 30° off near an edge.
 //!    No hit: [`ArmFailure::MissedTarget`] (closing on air). The first
 //!    surfaces met by the two pads (the hits within 2 mm of each pad's
 //!    nearest) are the contacts; they must lie on one item with the target's
@@ -159,16 +162,79 @@ fn cast(geo: &Geometry, origin: &Point3<f32>, dir: &Vector3<f32>, max_t: f32) ->
             .cast_ray_and_get_normal(&b.pose, &ray, limit, true)
         {
             let piece = &model.pieces[hit.subshape as usize % model.pieces.len().max(1)];
+            let point = origin + dir * hit.time_of_impact;
+            // GJK's normal on a polyhedron, cylinder or capsule is only
+            // near the surface's; the exact one from the piece's geometry
+            let to_world = b.pose * piece.pose;
+            let local = to_world.inverse_transform_point(convert::pt(&point));
+            let local_dir = to_world.inverse_transform_vector(convert::vec(dir));
+            let normal = exact_normal(&piece.shape, local, local_dir)
+                .map(|n| to_world.transform_vector(n))
+                .unwrap_or(hit.normal);
             best = Some(Hit {
                 t: hit.time_of_impact,
                 body: i,
-                point: origin + dir * hit.time_of_impact,
-                normal: convert::na_vec(hit.normal),
+                point,
+                normal: convert::na_vec(normal),
                 part: model.parts()[piece.part],
             });
         }
     }
     best
+}
+
+/// The outward normal of `shape` at `p`, a point on its surface (both in
+/// the shape's frame), met by a ray along `dir`: for a polyhedron the face
+/// through `p` that the ray meets head-on (`n · dir < 0`, least `|n·(p − v)|`),
+/// for a capsule `(p − q)/‖p − q‖` with `q` the nearest point of its
+/// segment, for a cylinder (axis `y`) the cap's or the side's normal,
+/// whichever surface `p` is nearer to; `None` for other shapes (their ray
+/// casts are exact already).
+fn exact_normal(
+    shape: &parry3d::shape::SharedShape,
+    p: parry3d::math::Vector,
+    dir: parry3d::math::Vector,
+) -> Option<parry3d::math::Vector> {
+    use parry3d::math::Vector as V;
+    if let Some(poly) = shape.as_convex_polyhedron() {
+        let pts = poly.points();
+        let adj = poly.vertices_adj_to_face();
+        let mut best: Option<(f32, V)> = None;
+        for f in poly.faces() {
+            let v = pts[*adj.get(f.first_vertex_or_edge as usize)? as usize];
+            let d = f.normal.dot(p - v).abs();
+            // a face seen edge-on or from behind is not the one hit
+            let key = if f.normal.dot(dir) < -1e-4 {
+                d
+            } else {
+                d + 1.0
+            };
+            if best.is_none_or(|(k, _)| key < k) {
+                best = Some((key, f.normal));
+            }
+        }
+        return best.map(|(_, n)| n);
+    }
+    if let Some(c) = shape.as_capsule() {
+        let ab = c.segment.b - c.segment.a;
+        let t = if ab.length_squared() > 0.0 {
+            ((p - c.segment.a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        return (p - (c.segment.a + ab * t)).try_normalize();
+    }
+    if let Some(c) = shape.as_cylinder() {
+        let radial = V::new(p.x, 0.0, p.z);
+        let to_side = (radial.length() - c.radius).abs();
+        let to_cap = (p.y.abs() - c.half_height).abs();
+        return if to_cap < to_side {
+            Some(V::new(0.0, p.y.signum(), 0.0))
+        } else {
+            radial.try_normalize()
+        };
+    }
+    None
 }
 
 /// The contact patch of one pad: the hits within 2 mm of the nearest.

@@ -791,3 +791,40 @@ fn world_camera_and_arm_are_send_and_sync() {
         "lifted toward the camera, the apple looks bigger: {before} -> {after}"
     );
 }
+
+/// The tape roll's walls are 16 vertical facets: whatever the pads touch
+/// on them has a level normal, found from the facet itself (GJK's ray
+/// normal on a polyhedron is off by up to 30° near its edges), and a
+/// radial grasp across the middle of a facet pair meets faces facing each
+/// other, and holds.
+#[test]
+fn contact_normals_are_the_faces_normals() {
+    let world = world_with(SceneKind::Table, &[("tape", at(0.3, 0.0, 0.0))]);
+    let mut held = 0;
+    for k in 0..16 {
+        // through the middle of a facet pair, and off it
+        let a = (k as f32 * 22.5 + if k % 2 == 0 { 11.25 } else { 4.0 }).to_radians();
+        let radial = Vector3::new(a.cos(), a.sin(), 0.0);
+        let c = Point3::new(0.3, 0.0, 0.05) + radial * 0.043;
+        let g = Grasp::from_axes(c, -Vector3::z(), radial, 0.028, 0.03, 0.02).unwrap();
+        let j = world.judge_grasp(&g, &target("tape", None), 0.5);
+        let contacts = j.contacts.as_ref().expect("both pads touch the wall");
+        for ct in contacts {
+            assert!(
+                ct.normal.z.abs() < 1e-3 && (ct.normal.norm() - 1.0).abs() < 1e-4,
+                "grasp {k}: normal {:?}",
+                ct.normal
+            );
+        }
+        if k % 2 == 0 {
+            // (the inner pad also meets the neighbouring facets' edges,
+            // which bend toward it: the patch's normal turns by a few
+            // degrees, well inside the friction cone)
+            let d = contacts[0].normal.dot(&contacts[1].normal);
+            assert!(d < -0.98, "grasp {k}: facets at {d}");
+            assert!(j.is_success(), "grasp {k}: {}", j.reason);
+            held += 1;
+        }
+    }
+    assert_eq!(held, 8);
+}
