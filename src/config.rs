@@ -24,7 +24,7 @@
 
 use langgrasp_core::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use langgrasp_core::{Error, Gripper, Localizer, PipelineConfig, Result};
-use langgrasp_grasp::{AntipodalConfig, AntipodalGraspDetector};
+use langgrasp_grasp::{AntipodalConfig, AntipodalGraspDetector, TaskConfig};
 use langgrasp_pcl::{
     BoxLocalizer, DepthRange, ExpansionLocalizer, GlobalLocalizer, KernelShape, MaskLocalizer,
     SceneContextLocalizer, StructuringElement,
@@ -212,6 +212,10 @@ pub struct DetectorConfig {
     pub max_grasps: usize,
     /// Sampling seed (the detector is deterministic for a seed).
     pub seed: u64,
+    /// How much a handover grasp leans toward approaching from the side
+    /// away from the user, in `[0, 1]` (0: quality alone; the item is
+    /// turned to the user at delivery either way).
+    pub handover_weight: f32,
 }
 
 impl Default for DetectorConfig {
@@ -223,6 +227,7 @@ impl Default for DetectorConfig {
             voxel_m: d.voxel_m,
             max_grasps: d.max_grasps,
             seed: d.seed,
+            handover_weight: d.task.handover_weight,
         }
     }
 }
@@ -237,6 +242,10 @@ impl DetectorConfig {
             voxel_m: self.voxel_m,
             max_grasps: self.max_grasps,
             seed: self.seed,
+            task: TaskConfig {
+                handover_weight: self.handover_weight,
+                ..TaskConfig::default()
+            },
             ..AntipodalConfig::default()
         };
         AntipodalGraspDetector::new(cfg).map_err(Into::into)

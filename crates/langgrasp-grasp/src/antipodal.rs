@@ -104,7 +104,9 @@
 //!    the target, a point within 4 mm of a target point counting as the
 //!    target's (mask edges are where segmentation and dilation mislabel
 //!    points: on a thin part, a scissors loop or a screwdriver's shaft,
-//!    half of what the camera sees of it), content ending at least `m + 0.5 mm` inside both fingers
+//!    half of what the camera sees of it) unless it is as near another
+//!    part or item (off the support), the seam where the pads would meet
+//!    that other one, content ending at least `m + 0.5 mm` inside both fingers
 //!    (content up to a finger goes on past it: an edge pinched across),
 //!    no unseen jaw whose contacts are the deep end of the content (a face
 //!    met head-on and running along the closing axis: nothing there for
@@ -633,6 +635,9 @@ struct Prepared {
     /// every target point (another part of the object, or another item);
     /// nearer ones are the target's own edge, mislabelled by the mask.
     far: Vec<bool>,
+    /// Per work point: counts as the target's (a target point, or one of
+    /// its mislabelled edge not also next to another part or item).
+    own: Vec<bool>,
     /// A part of an object that has others is asked for: the fingertips
     /// stop where it ends (step 4).
     proper_part: bool,
@@ -791,6 +796,28 @@ impl Prepared {
                 })
                 .collect()
         };
+        // the target's own points: the target's, and the non-target ones
+        // near it (its mislabelled edge) but not also near another part or
+        // item (the seam between the two, where the pads would meet the other)
+        let own: Vec<bool> = {
+            let others: Vec<Point3<f32>> = (n_target..work.points.len())
+                .filter(|&i| far[i] && !on_support[i])
+                .map(|i| work.points[i])
+                .collect();
+            let otree = (!others.is_empty()).then(|| build_tree(&others));
+            let gap2 = PART_GAP_M * PART_GAP_M;
+            work.points
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    i < n_target
+                        || (!far[i]
+                            && otree.as_ref().is_none_or(|t| {
+                                t.nearest_one::<SquaredEuclidean>(&[p.x, p.y, p.z]).distance > gap2
+                            }))
+                })
+                .collect()
+        };
         Ok(Some(Prepared {
             work: work.points,
             normals,
@@ -801,6 +828,7 @@ impl Prepared {
             tree,
             free,
             far,
+            own,
             proper_part,
         }))
     }
@@ -1238,7 +1266,7 @@ impl Prepared {
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
         for q in slab.iter().filter(|q| in_content(q)) {
             cnt += 1;
-            tcnt += usize::from(!self.far[q.idx as usize]);
+            tcnt += usize::from(self.own[q.idx as usize]);
             zmin = zmin.min(q.z);
             xsum += q.x;
             lo = lo.min(q.x);
@@ -1304,7 +1332,7 @@ impl Prepared {
             (q.x - plo <= band || phi - q.x <= band) && q.y.abs() <= fw && in_content(q)
         }) {
             let raw = self.normals[q.idx as usize];
-            let tgt = !self.far[q.idx as usize];
+            let tgt = self.own[q.idx as usize];
             let side = raw.dot(&z).abs() < SIDE_COS;
             let along = raw.dot(&x);
             for (k, jaw) in jaws.iter_mut().enumerate() {

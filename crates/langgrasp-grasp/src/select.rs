@@ -29,7 +29,12 @@ use nalgebra::Vector3;
 pub struct TaskConfig {
     /// Grasps within this much quality of the best are "good" and re-ranked.
     pub good_margin: f32,
-    /// Weight λ of the handover term.
+    /// Weight λ of the handover term. The default, 0.15, leans toward the
+    /// user's side only among grasps close in quality: in the simulated
+    /// Table 5 (`langgrasp eval e2e`, 8 seeds, 360 trials) a stronger pull
+    /// chose tilted approaches reaching behind items, into what the camera
+    /// does not see: 284 trials succeeded at 0.6, 291 at 0.15, 297 at 0.
+    /// The item is turned to the user at delivery in any case.
     pub handover_weight: f32,
     /// Weight λ of the place term.
     pub place_weight: f32,
@@ -39,7 +44,7 @@ impl Default for TaskConfig {
     fn default() -> Self {
         TaskConfig {
             good_margin: 0.15,
-            handover_weight: 0.6,
+            handover_weight: 0.15,
             place_weight: 0.3,
         }
     }

@@ -205,8 +205,9 @@ fn empty_or_sparse_region_gives_no_grasp() {
 }
 
 /// A handle lying left–right on the table, the user on its left or its
-/// right: the handover grasp approaches toward the user (the hand comes
-/// from the far side, the item is presented to them).
+/// right: with the handover term weighted as much as the quality (the
+/// default leans less), the handover grasp approaches toward the user (the
+/// hand comes from the far side, the item is presented to them).
 #[test]
 fn handover_selection_flips_with_the_users_side() {
     let handle = cylinder_surface(
@@ -223,7 +224,14 @@ fn handover_selection_flips_with_the_users_side() {
         context: Some(ctx.clone()),
         target: None,
     };
-    let d = detector();
+    let d = AntipodalGraspDetector::new(AntipodalConfig {
+        task: langgrasp_grasp::TaskConfig {
+            handover_weight: 0.6,
+            ..Default::default()
+        },
+        ..AntipodalConfig::default()
+    })
+    .unwrap();
     let mut sides = Vec::new();
     for user_x in [0.6f32, -0.6] {
         let mut it = intent("screwdriver");
