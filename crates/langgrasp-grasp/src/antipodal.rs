@@ -78,7 +78,11 @@
 //!    lie there deeper than `z_t + part_overrun_m`, the fingertips stop at
 //!    `b + L ≤ z_t + part_overrun_m` (the pads would meet that other part
 //!    first: a bowl's body under its rim) and the grasp needs only
-//!    `min_part_depth_m` of depth.
+//!    `min_part_depth_m` of depth. So they stop, too, when more than half
+//!    of the points sampled on either pad past `z_t + part_overrun_m`
+//!    (3 across it, 3 along it) lie behind a surface the camera saw: past
+//!    the part is what the camera could not see (a bowl's inside behind
+//!    its near rim), where the rest of the object may be.
 //! 5. **Contacts**, the way the judge of a real trial closes the pads: at
 //!    each jaw the content inside the pad's footprint (`|y| ≤ h/2`) within
 //!    `contact_band_m` of its extreme `x` is the contact patch. Its
@@ -104,10 +108,9 @@
 //!    the target, a point within 4 mm of a target point counting as the
 //!    target's (mask edges are where segmentation and dilation mislabel
 //!    points: on a thin part, a scissors loop or a screwdriver's shaft,
-//!    half of what the camera sees of it) unless it is as near another
-//!    part or item (off the support), the seam where the pads would meet
-//!    that other one, content ending at least `m + 0.5 mm` inside both fingers
-//!    (content up to a finger goes on past it: an edge pinched across),
+//!    half of what the camera sees of it), content ending at least
+//!    `m + 0.5 mm` inside both fingers (content up to a finger goes on past
+//!    it: an edge pinched across),
 //!    no unseen jaw whose contacts are the deep end of the content (a face
 //!    met head-on and running along the closing axis: nothing there for
 //!    that pad), no finger more than `max_finger_occluded` behind surfaces
@@ -635,9 +638,6 @@ struct Prepared {
     /// every target point (another part of the object, or another item);
     /// nearer ones are the target's own edge, mislabelled by the mask.
     far: Vec<bool>,
-    /// Per work point: counts as the target's (a target point, or one of
-    /// its mislabelled edge not also next to another part or item).
-    own: Vec<bool>,
     /// A part of an object that has others is asked for: the fingertips
     /// stop where it ends (step 4).
     proper_part: bool,
@@ -796,28 +796,6 @@ impl Prepared {
                 })
                 .collect()
         };
-        // the target's own points: the target's, and the non-target ones
-        // near it (its mislabelled edge) but not also near another part or
-        // item (the seam between the two, where the pads would meet the other)
-        let own: Vec<bool> = {
-            let others: Vec<Point3<f32>> = (n_target..work.points.len())
-                .filter(|&i| far[i] && !on_support[i])
-                .map(|i| work.points[i])
-                .collect();
-            let otree = (!others.is_empty()).then(|| build_tree(&others));
-            let gap2 = PART_GAP_M * PART_GAP_M;
-            work.points
-                .iter()
-                .enumerate()
-                .map(|(i, p)| {
-                    i < n_target
-                        || (!far[i]
-                            && otree.as_ref().is_none_or(|t| {
-                                t.nearest_one::<SquaredEuclidean>(&[p.x, p.y, p.z]).distance > gap2
-                            }))
-                })
-                .collect()
-        };
         Ok(Some(Prepared {
             work: work.points,
             normals,
@@ -828,7 +806,6 @@ impl Prepared {
             tree,
             free,
             far,
-            own,
             proper_part,
         }))
     }
@@ -1205,6 +1182,35 @@ impl Prepared {
                         b = stop - l;
                         part_capped = true;
                         capped = false;
+                    } else if stop - l < b
+                        && let Some(fs) = &self.free
+                    {
+                        // nothing seen beyond the part, but was it seen to
+                        // be free? Where the pads would go on past the part
+                        // into what the camera could not see (the inside of
+                        // a bowl behind its near rim), the rest of the
+                        // object may be there: stop at the part too
+                        let tip = b + l;
+                        let mut hidden_pad = false;
+                        for sx in [-1.0f32, 1.0] {
+                            let xx = c + sx * (half - 2.0 * m);
+                            let mut hid = 0usize;
+                            for yy in [-fw, 0.0, fw] {
+                                for k in 1..=3 {
+                                    let zz = stop + (tip - stop) * k as f32 / 3.0;
+                                    let q = p + x * xx + y * yy + z * zz;
+                                    hid += usize::from(
+                                        fs.seen(&q) == crate::freespace::Seen::Occluded,
+                                    );
+                                }
+                            }
+                            hidden_pad |= 2 * hid > 9;
+                        }
+                        if hidden_pad {
+                            b = stop - l;
+                            part_capped = true;
+                            capped = false;
+                        }
                     }
                 }
             }
@@ -1266,7 +1272,7 @@ impl Prepared {
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
         for q in slab.iter().filter(|q| in_content(q)) {
             cnt += 1;
-            tcnt += usize::from(self.own[q.idx as usize]);
+            tcnt += usize::from(!self.far[q.idx as usize]);
             zmin = zmin.min(q.z);
             xsum += q.x;
             lo = lo.min(q.x);
@@ -1332,7 +1338,7 @@ impl Prepared {
             (q.x - plo <= band || phi - q.x <= band) && q.y.abs() <= fw && in_content(q)
         }) {
             let raw = self.normals[q.idx as usize];
-            let tgt = self.own[q.idx as usize];
+            let tgt = !self.far[q.idx as usize];
             let side = raw.dot(&z).abs() < SIDE_COS;
             let along = raw.dot(&x);
             for (k, jaw) in jaws.iter_mut().enumerate() {

@@ -702,3 +702,81 @@ fn a_thin_part_is_grasped_despite_its_mislabelled_edges() {
         );
     }
 }
+
+/// The wall of a tray (10 cm long, 8 mm thick, 6 cm tall, its top 1 cm the
+/// "rim") behind a 4.8 cm box, seen by a camera 8 cm above the table: the
+/// camera sees the rim band and nothing of the wall below it (the box
+/// hides the front face, the wall its own back). Nothing seen says the
+/// body goes on below the rim, but nothing says the space there is free
+/// either: the pads would go on into what the camera could not see, so
+/// the fingertips stop at the rim.
+#[test]
+fn a_part_grasp_stops_where_the_camera_cannot_see_past_the_part() {
+    let cam = Point3::new(0.0, -0.5, 0.08);
+    let (band_bottom, top) = (0.05f32, 0.06f32);
+    let step = 0.002f32;
+    let grid = |n: f32| (0..=(n / step).round() as i32).map(move |i| i as f32 * step);
+    // the occluder: y in [-0.055, -0.045], z up to 0.048
+    let hidden = |p: &Point3<f32>| {
+        let t = (-0.045 - cam.y) / (p.y - cam.y);
+        (0.0..1.0).contains(&t) && cam.z + (p.z - cam.z) * t < 0.048 && p.y > -0.045
+    };
+    let mut wall = Vec::new();
+    for u in grid(0.1) {
+        for v in grid(top) {
+            let p = Point3::new(u - 0.05, -0.004, v);
+            if !hidden(&p) {
+                wall.push(p);
+            }
+        }
+        for w in grid(0.008) {
+            wall.push(Point3::new(u - 0.05, w - 0.004, top));
+        }
+    }
+    let mut occ = Vec::new();
+    for u in grid(0.2) {
+        for v in grid(0.048) {
+            occ.push(Point3::new(u - 0.1, -0.055, v));
+        }
+        for w in grid(0.01) {
+            occ.push(Point3::new(u - 0.1, w - 0.055, 0.048));
+        }
+    }
+    let table: Vec<Point3<f32>> = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004)
+        .points
+        .into_iter()
+        .filter(|p| p.y < -0.055 || p.x.abs() > 0.1)
+        .collect();
+    let target: Vec<u32> = (0..wall.len() as u32)
+        .filter(|&i| wall[i as usize].z >= band_bottom)
+        .collect();
+    assert!(
+        wall.iter().all(|p| p.z > band_bottom - 0.005),
+        "the camera sees the wall's body"
+    );
+    let wall = PointCloud::from_points(wall);
+    let ctx = merge(&[
+        &wall,
+        &PointCloud::from_points(occ),
+        &PointCloud::from_points(table),
+    ]);
+    let loc = Localization {
+        region: wall.clone(),
+        context: Some(ctx.clone()),
+        target: Some(target),
+    };
+    let mut it = intent("tray");
+    it.part = Some("rim".into());
+    it.camera_position = cam;
+    let grasps = detector().detect(&loc, &it).unwrap();
+    assert!(!grasps.is_empty(), "no grasp on the rim");
+    assert_collision_free(&grasps, &ctx);
+    for (i, g) in grasps.iter().enumerate() {
+        let tip = g.pose * Point3::new(0.0, 0.0, g.depth_m);
+        assert!(
+            tip.z >= band_bottom - 0.005,
+            "grasp {i}: fingertips at z = {:.4}, below the rim: {g:?}",
+            tip.z
+        );
+    }
+}
