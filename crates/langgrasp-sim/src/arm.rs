@@ -4,8 +4,10 @@
 //!   is attached to the gripper and lifted straight up by `lift_m` (the lift
 //!   is checked in four steps: item and gripper must not hit anything, e.g.
 //!   the shelf above). A container lifted so carries what lies in it
-//!   ([`ObjectStatus::Carried`]): it moves with it, settles with it when
-//!   it is put down, and goes to the user with it.
+//!   ([`ObjectStatus::Carried`]: centred over its footprint, lowest point
+//!   between its bottom and its rim, like a spoon lying across a bowl with
+//!   its handle on the rim): it moves with it, settles with it when it is
+//!   put down, and goes to the user with it.
 //! - **Place**: the item moves with the gripper to the release pose (it must
 //!   not be inside anything there), is released, levelled onto its nearest
 //!   resting orientation and dropped straight down onto whatever is below:
@@ -22,7 +24,7 @@ use crate::convert;
 use crate::judge::{self, GraspOutcome};
 use crate::world::{
     BodyKind, Geometry, HandoverRecord, HeldObject, ObjectStatus, PlaceRecord, SimWorld,
-    WorldEvent, WorldState, first_intersection, inside, over_footprint, settle,
+    WorldEvent, WorldState, first_intersection, inside, over_footprint, rests_in, settle,
 };
 use langgrasp_core::{
     ArmBackend, ArmCommand, ArmFailure, ArmReport, Error, Gripper, Result, Workspace,
@@ -142,7 +144,7 @@ impl SimArm {
                 .filter(|&j| j != k && s.status[j] == ObjectStatus::InScene)
                 .filter(|&j| {
                     let (lo, hi) = s.models[j].aabb_m(&s.scene.objects[j].pose);
-                    host.is_some_and(|b| inside(b, &nalgebra::center(&lo, &hi)))
+                    host.is_some_and(|b| rests_in(b, &lo, &hi))
                 })
                 .map(|j| (j, grasp.pose.inverse() * s.scene.objects[j].pose))
                 .collect()

@@ -608,6 +608,18 @@ pub(crate) fn over_footprint(geo_body: &Body, p: &Point3<f32>) -> bool {
     p.x > a.mins.x && p.x < a.maxs.x && p.y > a.mins.y && p.y < a.maxs.y
 }
 
+/// Whether an item with axis-aligned bounds `lo`–`hi` rests in container
+/// body `geo_body`, and so rises with it: its centre over the container's
+/// footprint, its lowest point above the container's bottom and no higher
+/// than its rim (2 mm of slack: a spoon lying across a bowl, its handle on
+/// the rim, its centre above it).
+pub(crate) fn rests_in(geo_body: &Body, lo: &Point3<f32>, hi: &Point3<f32>) -> bool {
+    let a = &geo_body.aabb;
+    over_footprint(geo_body, &nalgebra::center(lo, hi))
+        && lo.z > a.mins.z + 1e-3
+        && lo.z < a.maxs.z + 0.002
+}
+
 /// Whether an item with centre `p` rests inside container body `geo_body`:
 /// its centre within the container's footprint and below the container's rim.
 pub(crate) fn inside(geo_body: &Body, p: &Point3<f32>) -> bool {

@@ -828,3 +828,50 @@ fn contact_normals_are_the_faces_normals() {
     }
     assert_eq!(held, 8);
 }
+
+/// A spoon put in a bowl lies across it (17 cm of spoon, 13 cm of bowl),
+/// its handle up on the rim: lifting the bowl by the rim away from it lifts
+/// the spoon too, as resting in the bowl.
+#[test]
+fn a_spoon_lying_across_a_bowl_rises_with_it() {
+    let world = world_with(
+        SceneKind::Table,
+        &[("spoon", at(0.25, -0.2, 0.0)), ("bowl", at(0.3, 0.15, 0.0))],
+    );
+    let arm = SimArm::new(world.clone());
+    let mut g = top_down(Point3::new(0.2, -0.2, 0.011), 0.03, 0.008);
+    g.target = Some(target("spoon", Some("handle")));
+    arm.execute(&ArmCommand::Grasp {
+        grasp: g,
+        lift_m: 0.15,
+        motion: Motion::default(),
+    })
+    .unwrap();
+    let bowl = world.place_targets().get("bowl").unwrap();
+    let mut pose = world.held().unwrap().gripper_pose;
+    pose.translation.vector = Vector3::new(bowl.x, bowl.y, bowl.z + 0.1);
+    arm.execute(&ArmCommand::Place {
+        pose,
+        depth_m: 0.008,
+        motion: Motion::default(),
+    })
+    .unwrap();
+    let spoon = world.object(0).unwrap();
+    let along = spoon.pose * Vector3::x();
+    let across = Vector3::new(-along.y, along.x, 0.0).normalize();
+    // the rim (radii 6.4 to 7.5 cm, 5 to 6 cm up) across from the spoon
+    let c = Point3::new(0.3, 0.15, 0.06) + across * 0.07;
+    let rim = Grasp::from_axes(c, -Vector3::z(), across, 0.026, 0.008, 0.02).unwrap();
+    let j = world.judge_grasp(&rim, &target("bowl", Some("rim")), 0.5);
+    assert!(j.is_success(), "{}", j.reason);
+    let mut rim = rim;
+    rim.target = Some(target("bowl", Some("rim")));
+    arm.execute(&ArmCommand::Grasp {
+        grasp: rim,
+        lift_m: 0.1,
+        motion: Motion::default(),
+    })
+    .unwrap();
+    assert_eq!(world.object(0).unwrap().status, ObjectStatus::Carried);
+    assert!(world.object(0).unwrap().pose.translation.z > spoon.pose.translation.z + 0.09);
+}
