@@ -1039,14 +1039,22 @@ impl LangGrasp {
                         place: Place::Table,
                     } => {
                         let spot = Point3::from(self.config.places.table_m);
-                        (spot, PlaceArea::around(&spot, SURFACE_PLACE_HALF_M))
+                        (
+                            spot,
+                            PlaceArea::around(&spot, SURFACE_PLACE_HALF_M)
+                                .on_surface(SURFACE_MAX_RISE_M),
+                        )
                     }
                     Destination::Place {
                         place: Place::Cabinet,
                     } => match self.config.places.cabinet_m {
                         Some(c) => {
                             let spot = Point3::from(c);
-                            (spot, PlaceArea::around(&spot, SURFACE_PLACE_HALF_M))
+                            (
+                                spot,
+                                PlaceArea::around(&spot, SURFACE_PLACE_HALF_M)
+                                    .on_surface(SURFACE_MAX_RISE_M),
+                            )
                         }
                         None => {
                             return Err(fail(
@@ -1188,7 +1196,12 @@ const HANDLE_KEEP_CLEAR_M: f32 = 0.035;
 
 /// Half-side of the square searched for a free spot around a configured
 /// table or shelf place, metres.
-const SURFACE_PLACE_HALF_M: f32 = 0.12;
+const SURFACE_PLACE_HALF_M: f32 = 0.18;
+
+/// Highest an item put on a table or shelf place may rest above it
+/// (noise in what the camera saw of the surface), metres: higher is on
+/// something else, such as a board of the cabinet beside the table spot.
+const SURFACE_MAX_RISE_M: f32 = 0.008;
 /// How far inside a container's seen outline the held item's centre must
 /// stay, metres.
 const CONTAINER_INSET_M: f32 = 0.02;

@@ -135,6 +135,10 @@ pub(crate) struct PlaceArea {
     pub keep_clear: Vec<Point2<f32>>,
     /// Least distance kept from `keep_clear`, metres.
     pub keep_clear_m: f32,
+    /// Highest the item may come to rest above `floor_z` (a table or a
+    /// shelf: on it, not on what stands there or a board beside it);
+    /// `None`: any height (a container, where items may lie on others).
+    pub max_rise_m: Option<f32>,
 }
 
 impl PlaceArea {
@@ -149,7 +153,15 @@ impl PlaceArea {
             floor_z: spot.z,
             keep_clear: Vec::new(),
             keep_clear_m: 0.0,
+            max_rise_m: None,
         }
+    }
+
+    /// This area as a surface (a table, a shelf): the item rests at most
+    /// `max_rise_m` above its floor.
+    pub fn on_surface(mut self, max_rise_m: f32) -> Self {
+        self.max_rise_m = Some(max_rise_m);
+        self
     }
 
     /// The inside of a container seen as `points` (world frame): the convex
@@ -183,6 +195,7 @@ impl PlaceArea {
             floor_z,
             keep_clear: Vec::new(),
             keep_clear_m: 0.0,
+            max_rise_m: None,
         })
     }
 
@@ -570,7 +583,7 @@ pub(crate) fn plan_release(
                             kept_out |= strict && blocked.as_ref().is_some_and(|b| b[k]);
                         }
                     }
-                    if kept_out {
+                    if kept_out || area.max_rise_m.is_some_and(|r| rest > area.floor_z + r) {
                         continue;
                     }
                     // The item's bottom goes to rest + clearance; each fingertip
@@ -718,6 +731,42 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_surface_place_stays_on_its_surface() {
+        // The table spot at the origin, a 2 cm board (a cabinet's bottom
+        // shelf) from x = 1 cm on, the table beside it taken by a block
+        // but for a strip 20 cm away: as any area, the item goes onto the
+        // board next to the spot; on a surface it stays on the table.
+        let frame = frame_of(|x, y| {
+            if x > 0.01 {
+                0.02
+            } else if y.abs() < 0.17 {
+                0.06
+            } else {
+                0.0
+            }
+        });
+        let item =
+            ItemShape::from_points(&square_item(Point2::new(0.4, 0.0), 0.03), Some(0.0)).unwrap();
+        let grasp = Isometry3::translation(0.4, 0.0, 0.10);
+        let spot = Point3::new(0.0, 0.0, 0.0);
+        let any = PlaceArea::around(&spot, 0.25);
+        let map = HeightMap::from_frame(
+            &frame,
+            any.lo - Vector2::repeat(0.05),
+            any.hi + Vector2::repeat(0.05),
+            -0.01,
+            0.3,
+            0.01,
+        );
+        let r = plan_release(&item, &grasp, &[], &any, &map, 0.02, 0.01).unwrap();
+        assert!(r.rest_z > 0.015, "the board is nearer: {r:?}");
+        let surface = PlaceArea::around(&spot, 0.25).on_surface(0.008);
+        let r = plan_release(&item, &grasp, &[], &surface, &map, 0.02, 0.01).unwrap();
+        assert!(r.rest_z.abs() < 0.005, "on the table: {r:?}");
+        assert!(r.item_centre.y.abs() > 0.19, "{r:?}");
     }
 
     #[test]
