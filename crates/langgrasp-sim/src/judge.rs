@@ -25,11 +25,15 @@
 //!    nearest) are the contacts; they must lie on one item with the target's
 //!    name, else [`ArmFailure::MissedTarget`]; with a requested part, both
 //!    contacts must be on it, else [`ArmFailure::WrongPart`].
-//! 4. **Friction** (antipodal test of Nguyen's two-finger force closure):
-//!    with contact points `p₁, p₂` and outward normals `n₁, n₂`, the grasp
-//!    holds iff the contact line lies in both friction cones,
-//!    `−n₁ · (p₂ − p₁)/‖p₂ − p₁‖ ≥ cos(atan μ)` and likewise for `n₂`; and the
-//!    friction the force can give carries the weight, `2 μ F ≥ m g`.
+//! 4. **Friction** (antipodal test of Nguyen's two-finger force closure,
+//!    on regions of contact): each pad squeezes anywhere in its patch, so
+//!    the grasp holds iff some pair of hits `p₁, p₂`, one in each patch,
+//!    with their outward normals `n₁, n₂`, has its line in both friction
+//!    cones, `−n₁ · (p₂ − p₁)/‖p₂ − p₁‖ ≥ cos(atan μ)` and likewise for
+//!    `n₂` (between the patches' centroids instead, a pinch across a cup's
+//!    5 mm wall, its two patches a few millimetres apart in height, would
+//!    be called a slip); and the friction the force can give carries the
+//!    weight, `2 μ F ≥ m g`.
 //!    Otherwise [`ArmFailure::Slipped`]. Soft pads are assumed to resist the
 //!    torque about the contact line.
 
@@ -183,6 +187,29 @@ fn cast(geo: &Geometry, origin: &Point3<f32>, dir: &Vector3<f32>, max_t: f32) ->
     best
 }
 
+/// Nguyen's test on contact regions: each pad squeezes anywhere in its
+/// patch, so the grasp holds when some pair of hits `p₁, p₂` (one per
+/// patch, with their own normals) has its line within both friction
+/// cones. Returns the cosines `(−n₁·ℓ, n₂·ℓ)`, `ℓ = (p₂ − p₁)/‖p₂ − p₁‖`,
+/// of the first pair inside cones of cosine `cos_cone`, else of the pair
+/// whose worse cosine is best.
+fn best_pair(left: &[&Hit], right: &[&Hit], x: &Vector3<f32>, cos_cone: f32) -> (f32, f32) {
+    let mut best = (-1.0f32, -1.0f32);
+    for l in left {
+        for r in right {
+            let line = (r.point - l.point).try_normalize(1e-6).unwrap_or(*x);
+            let c = (-l.normal.dot(&line), r.normal.dot(&line));
+            if c.0.min(c.1) > best.0.min(best.1) {
+                best = c;
+                if c.0 >= cos_cone && c.1 >= cos_cone {
+                    return best;
+                }
+            }
+        }
+    }
+    best
+}
+
 /// The outward normal of `shape` at `p`, a point on its surface (both in
 /// the shape's frame), met by a ray along `dir`: for a polyhedron the face
 /// through `p` that the ray meets head-on (`n · dir < 0`, least `|n·(p − v)|`),
@@ -238,7 +265,7 @@ fn exact_normal(
 }
 
 /// The contact patch of one pad: the hits within 2 mm of the nearest.
-fn patch(hits: &[Hit]) -> Option<(&Hit, Contact)> {
+fn patch(hits: &[Hit]) -> Option<(&Hit, Contact, Vec<&Hit>)> {
     let first = hits.iter().min_by(|a, b| a.t.total_cmp(&b.t))?;
     let near: Vec<&Hit> = hits
         .iter()
@@ -268,6 +295,7 @@ fn patch(hits: &[Hit]) -> Option<(&Hit, Contact)> {
             normal,
             part: part.to_string(),
         },
+        near,
     ))
 }
 
@@ -358,7 +386,7 @@ pub(crate) fn judge(
             }
         }
     }
-    let (Some((lh, lc)), Some((rh, rc))) = (patch(&left), patch(&right)) else {
+    let (Some((lh, lc, lnear)), Some((rh, rc, rnear))) = (patch(&left), patch(&right)) else {
         return GraspJudgement::fail(ArmFailure::MissedTarget, "the fingers closed on air");
     };
     let (lb, rb) = (&geo.bodies[lh.body], &geo.bodies[rh.body]);
@@ -405,15 +433,13 @@ pub(crate) fn judge(
 
     // 4. friction
     let cos_cone = 1.0 / (1.0 + mu * mu).sqrt();
-    let line = (rc.point - lc.point).try_normalize(1e-6).unwrap_or(x);
-    let c1 = -lc.normal.dot(&line);
-    let c2 = rc.normal.dot(&line);
+    let (c1, c2) = best_pair(&lnear, &rnear, &x, cos_cone);
     j.force_closure = c1 >= cos_cone && c2 >= cos_cone;
     if !j.force_closure {
         let deg = |c: f32| c.clamp(-1.0, 1.0).acos().to_degrees();
         j.outcome = GraspOutcome::Failed(ArmFailure::Slipped);
         j.reason = format!(
-            "not antipodal: the contact line is {:.0}° and {:.0}° off the normals, the friction cone is {:.0}° (μ = {mu})",
+            "not antipodal: the best line between the contact patches is {:.0}° and {:.0}° off their normals, the friction cone is {:.0}° (μ = {mu})",
             deg(c1),
             deg(c2),
             mu.atan().to_degrees()

@@ -875,3 +875,25 @@ fn a_spoon_lying_across_a_bowl_rises_with_it() {
     assert_eq!(world.object(0).unwrap().status, ObjectStatus::Carried);
     assert!(world.object(0).unwrap().pose.translation.z > spoon.pose.translation.z + 0.09);
 }
+
+/// A pinch across the cup's tapered 5 mm wall, 4 cm deep: the pads lie flat
+/// on its two faces, the inner one meeting the wall lower down than the
+/// outer one (the wall leans): the grasp holds, two patches facing each
+/// other (the line between their centroids is 38° off the normals).
+#[test]
+fn a_pinch_across_a_thin_wall_holds() {
+    let world = world_with(SceneKind::Table, &[("cup", at(0.3, 0.0, 0.0))]);
+    let t = target("cup", None);
+    let mut held = 0;
+    for k in 0..8 {
+        let a = (k as f32 * 45.0 + 11.25).to_radians();
+        let radial = Vector3::new(a.cos(), a.sin(), 0.0);
+        // the wall's middle at the rim: radii 3.5 to 4 cm
+        let c = Point3::new(0.3, 0.0, 0.1) + radial * 0.0375;
+        let g = Grasp::from_axes(c, -Vector3::z(), radial, 0.02, 0.04, 0.02).unwrap();
+        let j = world.judge_grasp(&g, &t, 0.5);
+        assert!(j.is_success(), "grasp {k}: {}", j.reason);
+        held += 1;
+    }
+    assert_eq!(held, 8);
+}
