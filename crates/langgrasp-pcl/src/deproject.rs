@@ -674,6 +674,32 @@ fn reserve_spans(
     )
 }
 
+/// Sets the lengths of the outputs once a kernel wrote `n` points and pixel
+/// indices and (with `with_target`) `nt` target indices past the lengths
+/// `starts` that [`reserve_spans`] returned.
+///
+/// # Safety
+/// Those `n` elements of the points' and the pixels' spare capacity, and
+/// the `nt` of the target's, must be initialised.
+unsafe fn commit_spans(
+    points: &mut Vec<Point3<f32>>,
+    pixels: &mut Vec<u32>,
+    target: &mut Option<Vec<u32>>,
+    (n0, x0, t0): (usize, usize, usize),
+    n: usize,
+    nt: usize,
+    with_target: bool,
+) {
+    // SAFETY: the caller's.
+    unsafe {
+        points.set_len(n0 + n);
+        pixels.set_len(x0 + n);
+        if with_target && let Some(t) = target.as_mut() {
+            t.set_len(t0 + nt);
+        }
+    }
+}
+
 /// The unfiltered span loop: every span is cut into maximal stretches of
 /// accepted depth, found 64 pixels at a time from a validity bit mask, and
 /// each stretch is written with exact-size bulk stores into capacity
@@ -795,14 +821,7 @@ fn fast_spans<const COLOR: bool, const TARGET: bool>(
     // before the cursor passed it, so `0..n` of both is initialised (and
     // `n ≤ runs.count() < cap`); likewise `0..nt` of the target's (each
     // target range lies inside one stretch, so `nt ≤ n`).
-    unsafe {
-        points.set_len(n0 + n);
-        pixels.set_len(x0 + n);
-    }
-    if TARGET && let Some(t) = target.as_mut() {
-        // SAFETY: as above.
-        unsafe { t.set_len(t0 + nt) };
-    }
+    unsafe { commit_spans(points, pixels, target, (n0, x0, t0), n, nt, TARGET) };
 }
 
 /// Writes `start, start + 1, …, start + len − 1` to `dst[..len]`, in whole
@@ -1145,14 +1164,7 @@ mod wide {
         // SAFETY: every accepted lane was stored below the cursor before it
         // advanced past it, so `0..n` of the points' and pixels' spare
         // capacity (and `0..nt` of the target's, `nt ≤ n`) is initialised.
-        unsafe {
-            points.set_len(n0 + n);
-            pixels.set_len(x0 + n);
-        }
-        if TARGET && let Some(t) = target.as_mut() {
-            // SAFETY: as above.
-            unsafe { t.set_len(t0 + nt) };
-        }
+        unsafe { super::commit_spans(points, pixels, target, (n0, x0, t0), n, nt, TARGET) };
     }
 }
 

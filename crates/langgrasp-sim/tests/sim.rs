@@ -38,6 +38,17 @@ fn target(object: &str, part: Option<&str>) -> GraspTarget {
     }
 }
 
+/// Has the arm execute `grasp` and lift the item by `lift_m`; panics if
+/// it fails.
+fn grasp_and_lift(arm: &SimArm, grasp: Grasp, lift_m: f32) {
+    arm.execute(&ArmCommand::Grasp {
+        grasp,
+        lift_m,
+        motion: Motion::default(),
+    })
+    .unwrap();
+}
+
 /// Top-down grasp closing along world y.
 fn top_down(c: Point3<f32>, width: f32, depth: f32) -> Grasp {
     Grasp::from_axes(c, -Vector3::z(), Vector3::y(), width, depth, 0.02).unwrap()
@@ -534,12 +545,7 @@ fn placing_into_a_bowl_and_handing_over_a_hammer() {
     let arm = SimArm::new(world.clone());
     let mut g = top_down(Point3::new(0.25, -0.2, 0.07), 0.084, 0.025);
     g.target = Some(target("apple", None));
-    arm.execute(&ArmCommand::Grasp {
-        grasp: g.clone(),
-        lift_m: 0.15,
-        motion: Motion::default(),
-    })
-    .unwrap();
+    grasp_and_lift(&arm, g.clone(), 0.15);
     let bowl = world.place_targets().get("bowl").unwrap();
     let mut pose = world.held().unwrap().gripper_pose;
     pose.translation.vector = Vector3::new(bowl.x, bowl.y, bowl.z + 0.1);
@@ -565,12 +571,7 @@ fn placing_into_a_bowl_and_handing_over_a_hammer() {
     h.target = Some(target("hammer", Some("handle")));
     let j = world.judge_grasp(&h, h.target.as_ref().unwrap(), 0.5);
     assert!(j.is_success(), "{}", j.reason);
-    arm.execute(&ArmCommand::Grasp {
-        grasp: h.clone(),
-        lift_m: 0.2,
-        motion: Motion::default(),
-    })
-    .unwrap();
+    grasp_and_lift(&arm, h.clone(), 0.2);
     let held = world.held().unwrap();
     assert_eq!(held.part, "handle");
     // turn the gripper so the hammer's head (+x of the model) points at the user (−y)
@@ -610,12 +611,7 @@ fn handover_reports_the_part_facing_the_user() {
     let arm = SimArm::new(world.clone());
     let mut h = top_down(Point3::new(0.22, 0.0, 0.035), 0.045, 0.02);
     h.target = Some(target("hammer", Some("handle")));
-    arm.execute(&ArmCommand::Grasp {
-        grasp: h,
-        lift_m: 0.2,
-        motion: Motion::default(),
-    })
-    .unwrap();
+    grasp_and_lift(&arm, h, 0.2);
     let held = world.held().unwrap();
     // head pointing away from the user (+y): the handle end is nearer to them
     let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f32::consts::FRAC_PI_2);
@@ -771,12 +767,7 @@ fn world_camera_and_arm_are_send_and_sync() {
     let arm = SimArm::new(world.clone());
     let mut g = top_down(Point3::new(0.3, 0.0, 0.07), 0.084, 0.025);
     g.target = Some(target("apple", None));
-    arm.execute(&ArmCommand::Grasp {
-        grasp: g,
-        lift_m: 0.3,
-        motion: Motion::default(),
-    })
-    .unwrap();
+    grasp_and_lift(&arm, g, 0.3);
     let after = cam
         .capture_frame()
         .unwrap()
@@ -841,12 +832,7 @@ fn a_spoon_lying_across_a_bowl_rises_with_it() {
     let arm = SimArm::new(world.clone());
     let mut g = top_down(Point3::new(0.2, -0.2, 0.011), 0.03, 0.008);
     g.target = Some(target("spoon", Some("handle")));
-    arm.execute(&ArmCommand::Grasp {
-        grasp: g,
-        lift_m: 0.15,
-        motion: Motion::default(),
-    })
-    .unwrap();
+    grasp_and_lift(&arm, g, 0.15);
     let bowl = world.place_targets().get("bowl").unwrap();
     let mut pose = world.held().unwrap().gripper_pose;
     pose.translation.vector = Vector3::new(bowl.x, bowl.y, bowl.z + 0.1);
@@ -866,12 +852,7 @@ fn a_spoon_lying_across_a_bowl_rises_with_it() {
     assert!(j.is_success(), "{}", j.reason);
     let mut rim = rim;
     rim.target = Some(target("bowl", Some("rim")));
-    arm.execute(&ArmCommand::Grasp {
-        grasp: rim,
-        lift_m: 0.1,
-        motion: Motion::default(),
-    })
-    .unwrap();
+    grasp_and_lift(&arm, rim, 0.1);
     assert_eq!(world.object(0).unwrap().status, ObjectStatus::Carried);
     assert!(world.object(0).unwrap().pose.translation.z > spoon.pose.translation.z + 0.09);
 }
