@@ -1172,45 +1172,24 @@ impl Prepared {
                     let stop = zt + cfg.part_overrun_m;
                     let beyond = slab
                         .iter()
-                        .filter(|q| {
-                            under_pads(q)
-                                && q.z > stop
-                                && self.far.get(q.idx as usize).copied().unwrap_or(false)
-                        })
+                        .filter(|q| under_pads(q) && q.z > stop && self.far[q.idx as usize])
                         .count();
-                    if beyond >= PART_BEYOND_POINTS && stop - l < b {
+                    // the other part seen past it, or, where nothing is
+                    // seen there, either pad going on past it into what the
+                    // camera could not see (the inside of a bowl behind its
+                    // near rim), where the rest of the object may be
+                    if stop - l < b
+                        && (beyond >= PART_BEYOND_POINTS
+                            || self.free.as_ref().is_some_and(|fs| {
+                                [-1.0f32, 1.0].into_iter().any(|sx| {
+                                    let pad = p + x * (c + sx * (half - 2.0 * m));
+                                    pad_hidden(fs, &pad, &y, &z, fw, stop, b + l)
+                                })
+                            }))
+                    {
                         b = stop - l;
                         part_capped = true;
                         capped = false;
-                    } else if stop - l < b
-                        && let Some(fs) = &self.free
-                    {
-                        // nothing seen beyond the part, but was it seen to
-                        // be free? Where the pads would go on past the part
-                        // into what the camera could not see (the inside of
-                        // a bowl behind its near rim), the rest of the
-                        // object may be there: stop at the part too
-                        let tip = b + l;
-                        let mut hidden_pad = false;
-                        for sx in [-1.0f32, 1.0] {
-                            let xx = c + sx * (half - 2.0 * m);
-                            let mut hid = 0usize;
-                            for yy in [-fw, 0.0, fw] {
-                                for k in 1..=3 {
-                                    let zz = stop + (tip - stop) * k as f32 / 3.0;
-                                    let q = p + x * xx + y * yy + z * zz;
-                                    hid += usize::from(
-                                        fs.seen(&q) == crate::freespace::Seen::Occluded,
-                                    );
-                                }
-                            }
-                            hidden_pad |= 2 * hid > 9;
-                        }
-                        if hidden_pad {
-                            b = stop - l;
-                            part_capped = true;
-                            capped = false;
-                        }
                     }
                 }
             }
@@ -1510,6 +1489,34 @@ impl Prepared {
         Some(Candidate { grasp, quality })
     }
 }
+
+/// Whether most of a pad past a part lies behind what the camera saw: of
+/// [`PAD_SAMPLES`] × [`PAD_SAMPLES`] points across the pad (`y` within
+/// `±half_width`, through `pad`, the pad's line at the grasp's origin) and
+/// along it from `from_z` to `to_z` (exclusive, inclusive) along `z`.
+fn pad_hidden(
+    fs: &FreeSpace,
+    pad: &Point3<f32>,
+    y: &Vector3<f32>,
+    z: &Vector3<f32>,
+    half_width: f32,
+    from_z: f32,
+    to_z: f32,
+) -> bool {
+    let mut hidden = 0usize;
+    for i in 0..PAD_SAMPLES {
+        let yy = half_width * (2.0 * i as f32 / (PAD_SAMPLES - 1) as f32 - 1.0);
+        for k in 1..=PAD_SAMPLES {
+            let zz = from_z + (to_z - from_z) * k as f32 / PAD_SAMPLES as f32;
+            let q = pad + y * yy + z * zz;
+            hidden += usize::from(fs.seen(&q) == crate::freespace::Seen::Occluded);
+        }
+    }
+    2 * hidden > PAD_SAMPLES * PAD_SAMPLES
+}
+
+/// Samples across and along a pad for [`pad_hidden`].
+const PAD_SAMPLES: usize = 3;
 
 /// The content of one jaw's contact band.
 #[derive(Default)]

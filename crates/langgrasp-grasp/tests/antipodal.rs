@@ -696,8 +696,8 @@ fn a_thin_part_is_grasped_despite_its_mislabelled_edges() {
     let gripper = Gripper::default();
     for g in &grasps {
         assert!(
-            between_fingers(g, &gripper, &rod.points).len() * 2
-                <= between_fingers(g, &gripper, &stub.points).len().max(1) * 2,
+            between_fingers(g, &gripper, &rod.points).len()
+                <= between_fingers(g, &gripper, &stub.points).len().max(1),
             "a grasp closes mostly on the rod: {g:?}"
         );
     }

@@ -154,10 +154,11 @@ struct Hit {
 
 fn cast(geo: &Geometry, origin: &Point3<f32>, dir: &Vector3<f32>, max_t: f32) -> Option<Hit> {
     let ray = Ray::new(convert::pt(origin), convert::vec(dir));
-    let mut best: Option<Hit> = None;
+    // the nearest hit: time, body, piece and GJK's normal
+    let mut best: Option<(f32, usize, usize, parry3d::math::Vector)> = None;
     for (i, b) in geo.bodies.iter().enumerate() {
         let Some(model) = &b.model else { continue };
-        let limit = best.as_ref().map_or(max_t, |h| h.t);
+        let limit = best.map_or(max_t, |h| h.0);
         if b.aabb.cast_local_ray(&ray, limit, true).is_none() {
             continue;
         }
@@ -165,26 +166,30 @@ fn cast(geo: &Geometry, origin: &Point3<f32>, dir: &Vector3<f32>, max_t: f32) ->
             .compound
             .cast_ray_and_get_normal(&b.pose, &ray, limit, true)
         {
-            let piece = &model.pieces[hit.subshape as usize % model.pieces.len().max(1)];
-            let point = origin + dir * hit.time_of_impact;
-            // GJK's normal on a polyhedron, cylinder or capsule is only
-            // near the surface's; the exact one from the piece's geometry
-            let to_world = b.pose * piece.pose;
-            let local = to_world.inverse_transform_point(convert::pt(&point));
-            let local_dir = to_world.inverse_transform_vector(convert::vec(dir));
-            let normal = exact_normal(&piece.shape, local, local_dir)
-                .map(|n| to_world.transform_vector(n))
-                .unwrap_or(hit.normal);
-            best = Some(Hit {
-                t: hit.time_of_impact,
-                body: i,
-                point,
-                normal: convert::na_vec(normal),
-                part: model.parts()[piece.part],
-            });
+            let piece = hit.subshape as usize % model.pieces.len().max(1);
+            best = Some((hit.time_of_impact, i, piece, hit.normal));
         }
     }
-    best
+    let (t, i, piece, gjk_normal) = best?;
+    let b = &geo.bodies[i];
+    let model = b.model.as_ref()?;
+    let piece = &model.pieces[piece];
+    let point = origin + dir * t;
+    // GJK's normal on a polyhedron, cylinder or capsule is only near the
+    // surface's; the exact one from the piece's geometry
+    let to_world = b.pose * piece.pose;
+    let local = to_world.inverse_transform_point(convert::pt(&point));
+    let local_dir = to_world.inverse_transform_vector(convert::vec(dir));
+    let normal = exact_normal(&piece.shape, local, local_dir)
+        .map(|n| to_world.transform_vector(n))
+        .unwrap_or(gjk_normal);
+    Some(Hit {
+        t,
+        body: i,
+        point,
+        normal: convert::na_vec(normal),
+        part: model.parts()[piece.part],
+    })
 }
 
 /// Nguyen's test on contact regions: each pad squeezes anywhere in its

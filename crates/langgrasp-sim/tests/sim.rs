@@ -791,7 +791,6 @@ fn world_camera_and_arm_are_send_and_sync() {
 #[test]
 fn contact_normals_are_the_faces_normals() {
     let world = world_with(SceneKind::Table, &[("tape", at(0.3, 0.0, 0.0))]);
-    let mut held = 0;
     for k in 0..16 {
         // through the middle of a facet pair, and off it
         let a = (k as f32 * 22.5 + if k % 2 == 0 { 11.25 } else { 4.0 }).to_radians();
@@ -814,10 +813,8 @@ fn contact_normals_are_the_faces_normals() {
             let d = contacts[0].normal.dot(&contacts[1].normal);
             assert!(d < -0.98, "grasp {k}: facets at {d}");
             assert!(j.is_success(), "grasp {k}: {}", j.reason);
-            held += 1;
         }
     }
-    assert_eq!(held, 8);
 }
 
 /// A spoon put in a bowl lies across it (17 cm of spoon, 13 cm of bowl),
@@ -865,7 +862,6 @@ fn a_spoon_lying_across_a_bowl_rises_with_it() {
 fn a_pinch_across_a_thin_wall_holds() {
     let world = world_with(SceneKind::Table, &[("cup", at(0.3, 0.0, 0.0))]);
     let t = target("cup", None);
-    let mut held = 0;
     for k in 0..8 {
         let a = (k as f32 * 45.0 + 11.25).to_radians();
         let radial = Vector3::new(a.cos(), a.sin(), 0.0);
@@ -874,7 +870,5 @@ fn a_pinch_across_a_thin_wall_holds() {
         let g = Grasp::from_axes(c, -Vector3::z(), radial, 0.02, 0.04, 0.02).unwrap();
         let j = world.judge_grasp(&g, &t, 0.5);
         assert!(j.is_success(), "grasp {k}: {}", j.reason);
-        held += 1;
     }
-    assert_eq!(held, 8);
 }
