@@ -50,6 +50,9 @@ const YAWS: [f32; 7] = [
     3.0 * std::f32::consts::FRAC_PI_4,
     -3.0 * std::f32::consts::FRAC_PI_4,
 ];
+/// How much higher an item may rest to keep clear of the keep-clear points
+/// (metres); past it the release that ignores them wins.
+const KEEP_CLEAR_MAX_RISE_M: f32 = 0.02;
 /// Most footprint points checked per candidate.
 const MAX_FOOTPRINT: usize = 400;
 
@@ -551,11 +554,9 @@ pub(crate) fn plan_release(
     } else {
         &[false]
     };
-    let mut best: Option<(f32, Point2<f32>, f32, f32)> = None;
-    for &strict in passes {
-        if best.is_some() {
-            break;
-        }
+    // the best release of each pass: (cost, centre, yaw, rest)
+    let mut bests: [Option<(f32, Point2<f32>, f32, f32)>; 2] = [None, None];
+    for (&strict, best) in passes.iter().zip(&mut bests) {
         for &yaw in &YAWS {
             let rot = nalgebra::Rotation2::new(yaw);
             let rel: Vec<Vector2<f32>> = item
@@ -598,12 +599,19 @@ pub(crate) fn plan_release(
                     let cost =
                         rest - area.floor_z + W_DIST * (c - area.centre).norm() + W_YAW * yaw.abs();
                     if best.is_none_or(|(b, ..)| cost < b) {
-                        best = Some((cost, c, yaw, rest));
+                        *best = Some((cost, c, yaw, rest));
                     }
                 }
             }
         }
     }
+    // keeping clear wins unless it means resting well above the release
+    // that does not (on a wall beside a container, for a long item)
+    let best = match bests {
+        [Some(k), Some(a)] if k.3 > a.3 + KEEP_CLEAR_MAX_RISE_M => Some(a),
+        [Some(k), _] => Some(k),
+        [None, a] => a,
+    };
     let (_, c, yaw, rest) = best?;
     // Turn the gripper by `yaw` about the vertical through the item's centre,
     // then move that centre to `c` and the item's bottom to rest + clearance.
@@ -801,6 +809,30 @@ mod tests {
         tight.keep_clear_m = 0.035;
         let r = plan_release(&item, &grasp, &[], &tight, &map, 0.02, 0.01).unwrap();
         assert!(r.item_centre.coords.norm() <= 0.03);
+    }
+
+    #[test]
+    fn keeping_clear_does_not_lift_the_item_onto_a_wall() {
+        // Everything within 4.5 cm of the line x = 0 is to be kept clear
+        // (a handle's footprint); beyond |x| = 5.5 cm stand 20 cm walls (a
+        // cabinet's sides). The only releases that keep clear rest on a
+        // wall: the one on the floor that does not is better.
+        let frame = frame_of(|x, _| if x.abs() > 0.055 { 0.2 } else { 0.0 });
+        let item =
+            ItemShape::from_points(&square_item(Point2::new(0.4, 0.0), 0.01), Some(0.0)).unwrap();
+        let grasp = Isometry3::translation(0.4, 0.0, 0.10);
+        let mut area = PlaceArea::around(&Point3::origin(), 0.07);
+        area.keep_clear = (-10..=10)
+            .map(|i| Point2::new(0.0, i as f32 * 0.01))
+            .collect();
+        area.keep_clear_m = 0.045;
+        let map = map_of(&frame);
+        let r = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
+        assert!(r.rest_z.abs() < 0.01, "rests on a wall: {r:?}");
+        // a small rise to keep clear is taken: walls 1 cm high
+        let low = frame_of(|x, _| if x.abs() > 0.055 { 0.01 } else { 0.0 });
+        let r = plan_release(&item, &grasp, &[], &area, &map_of(&low), 0.02, 0.01).unwrap();
+        assert!(r.item_centre.x.abs() > 0.05, "over the kept-clear: {r:?}");
     }
 
     #[test]
