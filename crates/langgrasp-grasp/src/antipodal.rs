@@ -68,8 +68,11 @@
 //!    a grasp so capped needs only `min_support_depth_m` of depth.
 //!    When the hand open to `W` finds no content (a neighbour, or a tilted
 //!    hand's fingertip near the support, stops it first), it starts once
-//!    more pre-shaped to the target under the pads: `c`, `w` from their
-//!    extent along `x` plus `width_margin_m` a side.
+//!    more pre-shaped to the target under the pads: `c`, `w` from the
+//!    extent along `x` of the run of them around the sample, split at any
+//!    gap of `t + 2m` or more (room for a finger: a pinch across one side
+//!    of a scissors' finger loop, not the whole loop), plus
+//!    `width_margin_m` a side.
 //!    With a part of an object asked for (one with other parts in the
 //!    catalogue, or any object outside it): let `z_t` be the deepest
 //!    target point under the pads between the fingers; when at least
@@ -1206,15 +1209,22 @@ impl Prepared {
             }
             if !lo.is_finite() && iter == 0 && !restarted {
                 restarted = true;
-                let (mut tlo, mut thi) = (f32::INFINITY, f32::NEG_INFINITY);
-                for q in slab {
-                    let under = ((q.idx as usize) < self.n_target)
-                        & (q.y.abs() <= fw)
-                        & ((q.x - c).abs() < half - m)
-                        & (q.z <= l);
-                    tlo = tlo.min(if under { q.x } else { f32::INFINITY });
-                    thi = thi.max(if under { q.x } else { f32::NEG_INFINITY });
-                }
+                // pre-shaped to the run of target points under the pads
+                // around the sample, split where a finger fits between two
+                // (a pinch across one side of a loop: a scissors' finger
+                // hole, a mug's handle)
+                let mut xs: Vec<f32> = slab
+                    .iter()
+                    .filter(|q| {
+                        (q.idx as usize) < self.n_target
+                            && q.y.abs() <= fw
+                            && (q.x - c).abs() < half - m
+                            && q.z <= l
+                    })
+                    .map(|q| q.x)
+                    .collect();
+                xs.sort_unstable_by(f32::total_cmp);
+                let (tlo, thi) = run_around(&xs, 0.0, t + 2.0 * m);
                 let w0 = (thi - tlo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
                 if tlo.is_finite() && w0 < w - 1e-3 {
                     c = 0.5 * (tlo + thi);
@@ -1730,6 +1740,24 @@ fn centroid(points: &[Point3<f32>]) -> Point3<f32> {
 }
 
 /// The direction of largest spread of a point set (unit; `x` when degenerate).
+/// The run of sorted values around `x0` with no gap of `gap` or more
+/// between neighbours: `(lo, hi)`, empty (`lo > hi`) when `xs` is. The
+/// first value at or above `x0` (else the last) seeds the run.
+fn run_around(xs: &[f32], x0: f32, gap: f32) -> (f32, f32) {
+    if xs.is_empty() {
+        return (f32::INFINITY, f32::NEG_INFINITY);
+    }
+    let k = xs.partition_point(|&v| v < x0).min(xs.len() - 1);
+    let (mut i, mut j) = (k, k);
+    while i > 0 && xs[i] - xs[i - 1] < gap {
+        i -= 1;
+    }
+    while j + 1 < xs.len() && xs[j + 1] - xs[j] < gap {
+        j += 1;
+    }
+    (xs[i], xs[j])
+}
+
 fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
     let pts: Vec<Point3<f32>> = points.collect();
     if pts.len() < 3 {
@@ -1754,4 +1782,23 @@ fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
         .into_owned()
         .try_normalize(1e-9)
         .unwrap_or(Vector3::x())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::run_around;
+
+    #[test]
+    fn a_run_stops_at_a_gap_a_finger_fits_in() {
+        // two sides of a loop, 3 cm apart, each 1 cm thick
+        let xs = [-0.02, -0.015, -0.01, 0.02, 0.025, 0.03];
+        assert_eq!(run_around(&xs, -0.012, 0.01), (-0.02, -0.01));
+        assert_eq!(run_around(&xs, 0.021, 0.01), (0.02, 0.03));
+        // past the last value: the last run
+        assert_eq!(run_around(&xs, 0.5, 0.01), (0.02, 0.03));
+        // a gap narrower than a finger joins them
+        assert_eq!(run_around(&xs, 0.0, 0.04), (-0.02, 0.03));
+        let (lo, hi) = run_around(&[], 0.0, 0.01);
+        assert!(lo > hi);
+    }
 }
