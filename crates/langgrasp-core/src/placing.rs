@@ -53,6 +53,17 @@ const YAWS: [f32; 7] = [
 /// How much higher an item may rest to keep clear of the keep-clear points
 /// (metres); past it the release that ignores them wins.
 const KEEP_CLEAR_MAX_RISE_M: f32 = 0.02;
+
+/// A candidate release on the grid: its cost, the item centre's position,
+/// the turn about the vertical and the height the item's bottom rests on.
+#[derive(Debug, Clone, Copy)]
+struct GridRelease {
+    cost: f32,
+    centre: Point2<f32>,
+    yaw: f32,
+    rest_z: f32,
+}
+
 /// Most footprint points checked per candidate.
 const MAX_FOOTPRINT: usize = 400;
 
@@ -554,8 +565,8 @@ pub(crate) fn plan_release(
     } else {
         &[false]
     };
-    // the best release of each pass: (cost, centre, yaw, rest)
-    let mut bests: [Option<(f32, Point2<f32>, f32, f32)>; 2] = [None, None];
+    // the best release of each pass
+    let mut bests: [Option<GridRelease>; 2] = [None, None];
     for (&strict, best) in passes.iter().zip(&mut bests) {
         for &yaw in &YAWS {
             let rot = nalgebra::Rotation2::new(yaw);
@@ -598,8 +609,13 @@ pub(crate) fn plan_release(
                     }
                     let cost =
                         rest - area.floor_z + W_DIST * (c - area.centre).norm() + W_YAW * yaw.abs();
-                    if best.is_none_or(|(b, ..)| cost < b) {
-                        *best = Some((cost, c, yaw, rest));
+                    if best.is_none_or(|b| cost < b.cost) {
+                        *best = Some(GridRelease {
+                            cost,
+                            centre: c,
+                            yaw,
+                            rest_z: rest,
+                        });
                     }
                 }
             }
@@ -608,11 +624,16 @@ pub(crate) fn plan_release(
     // keeping clear wins unless it means resting well above the release
     // that does not (on a wall beside a container, for a long item)
     let best = match bests {
-        [Some(k), Some(a)] if k.3 > a.3 + KEEP_CLEAR_MAX_RISE_M => Some(a),
+        [Some(k), Some(a)] if k.rest_z > a.rest_z + KEEP_CLEAR_MAX_RISE_M => Some(a),
         [Some(k), _] => Some(k),
         [None, a] => a,
     };
-    let (_, c, yaw, rest) = best?;
+    let GridRelease {
+        centre: c,
+        yaw,
+        rest_z: rest,
+        ..
+    } = best?;
     // Turn the gripper by `yaw` about the vertical through the item's centre,
     // then move that centre to `c` and the item's bottom to rest + clearance.
     let pivot = Vector3::new(item.centre.x, item.centre.y, 0.0);
