@@ -67,7 +67,8 @@ pub struct LocalizerConfig {
     /// Margin of the `box` strategy, metres.
     pub box_margin_m: f32,
     /// How far around the region the `scene-context` strategy keeps scene
-    /// points for collision checks, metres.
+    /// points for collision checks, metres (and everything in front of the
+    /// region toward the camera, at any radius).
     pub context_radius_m: f32,
     /// Nearest accepted depth, metres.
     pub near_m: f32,

@@ -278,7 +278,11 @@ impl Localizer for BoxLocalizer {
 /// Ours: the region is the paper's expansion region (for grasp sampling),
 /// the context is the whole scene within `context_radius_m` of the
 /// region's bounds (for collision checks), so a grasp that would hit a
-/// neighbouring object the dilation left out is still rejected.
+/// neighbouring object the dilation left out is still rejected, and
+/// everything in front of those bounds toward the camera (camera-frame
+/// `z` from the range's `near_m`), so a detector can tell the space a hand
+/// would sweep through that something nearer hides (under a cabinet's
+/// board seen from above) from space it saw to be free.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneContextLocalizer {
     /// The structuring element of the region (default 15 × 15 ellipse).
@@ -325,12 +329,17 @@ impl Localizer for SceneContextLocalizer {
             return Ok(into_localization(region, Some(empty)));
         };
         let m = Vector3::repeat(self.context_radius_m);
+        // and all in front of that box toward the camera: what hides the
+        // space the hand moves through (the board above a cabinet's
+        // compartment, seen from above, hides the ceiling under it)
+        let mut near = lo - m;
+        near.z = near.z.min(self.range.near_m);
         let ctx = deproject_in_box(
             &frame.depth,
             &frame.intrinsics,
             colors_of(frame, self.with_colors),
             self.range,
-            lo - m,
+            near,
             hi + m,
             None,
         )?;

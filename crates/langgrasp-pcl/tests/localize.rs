@@ -189,12 +189,14 @@ fn scene_context_keeps_the_neighbours_for_collisions() {
     let neighbour = |i: &u32| (37..44).contains(&(i % W));
     assert!(!region.iter().any(neighbour));
     assert!(ctx_px.iter().any(neighbour));
-    // And everything in the context is within the radius of the region's bounds.
+    // And everything in the context is within the radius of the region's
+    // bounds, or in front of them (nearer the camera).
     let (lo, hi) = loc.region.bounds().unwrap();
     for p in &ctx.points {
-        for i in 0..3 {
+        for i in 0..2 {
             assert!(p[i] >= lo[i] - 0.1 - 1e-6 && p[i] <= hi[i] + 0.1 + 1e-6);
         }
+        assert!(p.z <= hi.z + 0.1 + 1e-6);
     }
     let tight = SceneContextLocalizer {
         context_radius_m: 0.0,
@@ -202,6 +204,29 @@ fn scene_context_keeps_the_neighbours_for_collisions() {
     };
     let l2 = tight.localize(&f, &m).unwrap();
     assert!(l2.context.unwrap().len() < ctx.len());
+}
+
+#[test]
+fn scene_context_keeps_what_is_in_front_of_the_region() {
+    // a board 0.5 m nearer than the box (far beyond the context radius)
+    // above it, outside the dilated mask: it hides the space above the box
+    let mut f = frame();
+    let d = f.depth.data_mut();
+    for v in 0..4 {
+        for u in 14..30 {
+            d[(v * W + u) as usize] = 200;
+        }
+    }
+    let m = mask();
+    let loc = SceneContextLocalizer::default().localize(&f, &m).unwrap();
+    let ctx = loc.context.as_ref().unwrap();
+    let board: Vec<_> = ctx.points.iter().filter(|p| p.z < 0.25).collect();
+    assert!(board.len() >= 40, "{} board points", board.len());
+    // but not behind the region beyond the radius (the far pixel at 5 m)
+    assert!(ctx.points.iter().all(|p| p.z < 1.0));
+    // the region itself is unchanged: the board is not part of it
+    let (lo, _) = loc.region.bounds().unwrap();
+    assert!(lo.z > 0.6);
 }
 
 /// Colours are opt-in: off by default (pixels kept), and `with_colors`
