@@ -117,7 +117,9 @@
 //!    no unseen jaw whose contacts are the deep end of the content (a face
 //!    met head-on and running along the closing axis: nothing there for
 //!    that pad), no finger more than `max_finger_occluded` behind surfaces
-//!    the camera saw (in the item, or in what it hides), approach not from
+//!    the camera saw, by at most `occluder_depth_m` (in the item, or in
+//!    what it hides; further behind is unknown space behind something
+//!    standing well in front), approach not from
 //!    below (`max_approach_up_deg`) nor from the far side of the camera
 //!    (`max_camera_angle_deg`), an antipodal term (step 7) of at least
 //!    `min_antipodal`.
@@ -308,6 +310,11 @@ pub struct AntipodalConfig {
     /// Largest share of a finger (at the grasp) behind surfaces the camera
     /// saw (in `[0, 1]`; 1 disables the test).
     pub max_finger_occluded: f32,
+    /// How far behind a seen surface (along the view axis) a hidden finger
+    /// point counts as occluded, in what hides it; one further behind is
+    /// in unknown space behind something well in front of the grasp (a
+    /// mug before a roll of tape), and not counted, metres.
+    pub occluder_depth_m: f32,
     /// Largest angle the approach may point above the horizontal, degrees.
     pub max_approach_up_deg: f32,
     /// Largest angle between the approach and the camera ray, degrees.
@@ -362,6 +369,7 @@ impl Default for AntipodalConfig {
             min_antipodal: 0.05,
             max_inner_cos: 0.3,
             max_finger_occluded: 0.3,
+            occluder_depth_m: 0.085,
             max_approach_up_deg: 20.0,
             max_camera_angle_deg: 100.0,
             gravity_share: 0.7,
@@ -428,6 +436,7 @@ impl AntipodalConfig {
             ));
         }
         nonneg("nms_distance_m", self.nms_distance_m)?;
+        nonneg("occluder_depth_m", self.occluder_depth_m)?;
         if self.width_margin_m <= self.clearance_m {
             return Err(GraspError::config(
                 "width_margin_m",
@@ -1482,7 +1491,7 @@ impl Prepared {
         // a finger mostly behind what the camera saw is in the item, or in
         // whatever the item hides
         if let Some(fs) = &self.free
-            && finger_occlusion(fs, &grasp, g) > cfg.max_finger_occluded
+            && finger_occlusion(fs, &grasp, g, cfg.occluder_depth_m) > cfg.max_finger_occluded
         {
             return None;
         }

@@ -166,6 +166,15 @@ impl FreeSpace {
         Some((j as usize * self.nx + i as usize, r))
     }
 
+    /// How far `q` lies behind the nearest surface seen on its ray, along
+    /// the view axis; `None` unless `q` is occluded.
+    #[inline]
+    pub(crate) fn hidden_gap(&self, q: &Point3<f32>) -> Option<f32> {
+        let (k, r) = self.cell_of(q)?;
+        let near = self.near[k];
+        (near.is_finite() && r > near + self.tol).then_some(r - near)
+    }
+
     /// What the camera saw at `q` (see the module docs).
     #[inline]
     pub(crate) fn seen(&self, q: &Point3<f32>) -> Seen {
@@ -221,8 +230,17 @@ pub(crate) fn occluded_share(
 
 /// The larger of the two fingers' shares (at the grasp pose, no sweep, on
 /// a 2 × 2 × 4 grid of points each) that lie behind a surface the camera
-/// saw.
-pub(crate) fn finger_occlusion(fs: &FreeSpace, grasp: &Grasp, gripper: &Gripper) -> f32 {
+/// saw, by no more than `depth_m` along the view axis: a finger there is
+/// in the item that hides it, or in what the item hides. A point further
+/// behind is not in that item (it stands well in front of the grasp: a
+/// mug in front of a roll of tape); what is there is unknown, as where
+/// nothing was seen.
+pub(crate) fn finger_occlusion(
+    fs: &FreeSpace,
+    grasp: &Grasp,
+    gripper: &Gripper,
+    depth_m: f32,
+) -> f32 {
     let boxes = gripper.boxes(grasp.width_m, grasp.depth_m);
     let mut worst = 0.0f32;
     for b in [&boxes.left_finger, &boxes.right_finger] {
@@ -237,7 +255,8 @@ pub(crate) fn finger_occlusion(fs: &FreeSpace, grasp: &Grasp, gripper: &Gripper)
                             t(j, 2) * b.half_extents.y,
                             t(l, 4) * b.half_extents.z,
                         );
-                    occluded += usize::from(fs.seen(&(grasp.pose * local)) == Seen::Occluded);
+                    let gap = fs.hidden_gap(&(grasp.pose * local));
+                    occluded += usize::from(gap.is_some_and(|g| g <= depth_m));
                 }
             }
         }
@@ -279,10 +298,32 @@ mod tests {
         assert_eq!(at(0.1, -0.1, 0.5), Seen::Free);
         assert_eq!(at(0.0, 0.0, 1.002), Seen::Free);
         assert_eq!(at(0.0, 0.0, 1.05), Seen::Occluded);
+        let gap = fs.hidden_gap(&Point3::new(0.0, 0.0, 1.05)).unwrap();
+        assert!((gap - 0.05).abs() < 1e-3, "{gap}");
+        assert_eq!(fs.hidden_gap(&Point3::new(0.0, 0.0, 0.9)), None);
+        assert_eq!(fs.hidden_gap(&Point3::new(0.3, 0.0, 0.95)), None);
         // outside the observed wall (|x| > 0.2 at 1 m)
         assert_eq!(at(0.3, 0.0, 0.95), Seen::NoData);
         // behind the camera
         assert_eq!(at(0.0, 0.0, -0.5), Seen::NoData);
+        // a finger just behind the wall is in whatever the wall belongs
+        // to; one far behind it is in unknown space
+        let gripper = Gripper::default();
+        let finger_at = |depth: f32| {
+            let g = Grasp::from_axes(
+                Point3::new(0.0, 0.0, depth),
+                Vector3::y(),
+                Vector3::x(),
+                0.03,
+                0.02,
+                gripper.finger_width_m,
+            )
+            .unwrap();
+            finger_occlusion(&fs, &g, &gripper, 0.085)
+        };
+        assert_eq!(finger_at(1.05), 1.0);
+        assert_eq!(finger_at(1.15), 0.0);
+        assert_eq!(finger_at(0.95), 0.0);
         let pitch = estimate_pitch(10_000, 1_111, 0.006, 1.0);
         assert!((pitch - 0.002).abs() < 1e-4, "{pitch}");
     }
