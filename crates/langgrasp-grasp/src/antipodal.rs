@@ -369,7 +369,7 @@ impl Default for AntipodalConfig {
             min_antipodal: 0.05,
             max_inner_cos: 0.3,
             max_finger_occluded: 0.3,
-            occluder_depth_m: 0.085,
+            occluder_depth_m: 0.12,
             max_approach_up_deg: 20.0,
             max_camera_angle_deg: 100.0,
             gravity_share: 0.7,
@@ -1748,7 +1748,6 @@ fn centroid(points: &[Point3<f32>]) -> Point3<f32> {
     Point3::from(s / points.len().max(1) as f32)
 }
 
-/// The direction of largest spread of a point set (unit; `x` when degenerate).
 /// The run of sorted values around `x0` with no gap of `gap` or more
 /// between neighbours: `(lo, hi)`, empty (`lo > hi`) when `xs` is. The
 /// first value at or above `x0` (else the last) seeds the run.
@@ -1767,6 +1766,7 @@ fn run_around(xs: &[f32], x0: f32, gap: f32) -> (f32, f32) {
     (xs[i], xs[j])
 }
 
+/// The direction of largest spread of a point set (unit; `x` when degenerate).
 fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
     let pts: Vec<Point3<f32>> = points.collect();
     if pts.len() < 3 {
