@@ -147,6 +147,13 @@
 //!      the item may be inside it, or in whatever the item hides (scored
 //!      for the best candidates by the other terms only; the rest count as
 //!      unseen).
+//!
+//!    A tilted approach (any but the family's base, `θ ≠ 0`) closing on
+//!    content no wider than `thin_tilt_width_m` loses `thin_tilt_penalty`:
+//!    on a thin wall or rod (a roll of tape, a mug's handle) its pads lean
+//!    across the wall's top edge and its fingertips cut the curved wall
+//!    below, where the untilted pinch closes flat on both faces; the tilt
+//!    still wins where the untilted hand finds nothing.
 //! 8. **Select** ([`crate::select`]): the intent re-ranks the good grasps;
 //!    then in rank order each candidate is suppressed if it duplicates a
 //!    kept grasp ([`crate::nms()`]), else checked against the whole swept
@@ -187,6 +194,9 @@ const PART_GAP_M: f32 = 0.004;
 /// A jaw's extreme this near the fingertips (along the approach) is at
 /// them: the item may widen on past the pad's edge, metres.
 const LEVEL_TIP_M: f32 = 0.003;
+/// An approach this near its family's base (cosine) is the base itself,
+/// not a tilt of it (`thin_tilt_penalty`).
+const TILT_BASE_COS: f32 = 0.9999;
 
 /// Weights of the score terms (they need not sum to 1; the score is
 /// divided by their sum).
@@ -315,6 +325,11 @@ pub struct AntipodalConfig {
     /// in unknown space behind something well in front of the grasp (a
     /// mug before a roll of tape), and not counted, metres.
     pub occluder_depth_m: f32,
+    /// Score taken off a tilted approach (not its family's base) closing on
+    /// content no wider than `thin_tilt_width_m` (in `[0, 1]`; 0 disables).
+    pub thin_tilt_penalty: f32,
+    /// Widest opening at which `thin_tilt_penalty` applies, metres.
+    pub thin_tilt_width_m: f32,
     /// Largest angle the approach may point above the horizontal, degrees.
     pub max_approach_up_deg: f32,
     /// Largest angle between the approach and the camera ray, degrees.
@@ -370,6 +385,8 @@ impl Default for AntipodalConfig {
             max_inner_cos: 0.3,
             max_finger_occluded: 0.3,
             occluder_depth_m: 0.12,
+            thin_tilt_penalty: 0.05,
+            thin_tilt_width_m: 0.04,
             max_approach_up_deg: 20.0,
             max_camera_angle_deg: 100.0,
             gravity_share: 0.7,
@@ -437,6 +454,7 @@ impl AntipodalConfig {
         }
         nonneg("nms_distance_m", self.nms_distance_m)?;
         nonneg("occluder_depth_m", self.occluder_depth_m)?;
+        nonneg("thin_tilt_width_m", self.thin_tilt_width_m)?;
         if self.width_margin_m <= self.clearance_m {
             return Err(GraspError::config(
                 "width_margin_m",
@@ -469,6 +487,7 @@ impl AntipodalConfig {
             ("min_antipodal", self.min_antipodal),
             ("unseen_credit", self.unseen_credit),
             ("max_finger_occluded", self.max_finger_occluded),
+            ("thin_tilt_penalty", self.thin_tilt_penalty),
             ("gravity_share", self.gravity_share),
         ] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -1091,7 +1110,12 @@ impl Prepared {
                     kept += usize::from((yy.abs() <= s.reach_y) & (zz < z_far));
                 }
                 slab.truncate(kept);
-                if let Some(c) = self.place(cfg, s, &slab, p, x, z, ray) {
+                if let Some(mut c) = self.place(cfg, s, &slab, p, x, z, ray) {
+                    // a tilted hand on a thin wall (see the module docs)
+                    if z.dot(&z0) < TILT_BASE_COS && c.grasp.width_m <= cfg.thin_tilt_width_m {
+                        c.quality -= cfg.thin_tilt_penalty;
+                        c.grasp.score = c.quality;
+                    }
                     out.push(c);
                 }
             }
