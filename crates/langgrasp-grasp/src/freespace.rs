@@ -166,30 +166,31 @@ impl FreeSpace {
         Some((j as usize * self.nx + i as usize, r))
     }
 
+    /// The depth of `q` along the view axis and the nearest depth observed
+    /// in its cell; `None` outside the buffer or in a cell with no
+    /// observation.
+    #[inline]
+    fn depths(&self, q: &Point3<f32>) -> Option<(f32, f32)> {
+        let (k, r) = self.cell_of(q)?;
+        let near = self.near[k];
+        near.is_finite().then_some((r, near))
+    }
+
     /// How far `q` lies behind the nearest surface seen on its ray, along
     /// the view axis; `None` unless `q` is occluded.
     #[inline]
     pub(crate) fn hidden_gap(&self, q: &Point3<f32>) -> Option<f32> {
-        let (k, r) = self.cell_of(q)?;
-        let near = self.near[k];
-        (near.is_finite() && r > near + self.tol).then_some(r - near)
+        let (r, near) = self.depths(q)?;
+        (r > near + self.tol).then_some(r - near)
     }
 
     /// What the camera saw at `q` (see the module docs).
     #[inline]
     pub(crate) fn seen(&self, q: &Point3<f32>) -> Seen {
-        match self.cell_of(q) {
-            Some((k, r)) => {
-                let near = self.near[k];
-                if !near.is_finite() {
-                    Seen::NoData
-                } else if r <= near + self.tol {
-                    Seen::Free
-                } else {
-                    Seen::Occluded
-                }
-            }
+        match self.depths(q) {
             None => Seen::NoData,
+            Some((r, near)) if r <= near + self.tol => Seen::Free,
+            Some(_) => Seen::Occluded,
         }
     }
 }
