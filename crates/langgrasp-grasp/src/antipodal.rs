@@ -1246,7 +1246,7 @@ impl Prepared {
                 // around the sample, split where a finger fits between two
                 // (a pinch across one side of a loop: a scissors' finger
                 // hole, a mug's handle)
-                let mut xs: Vec<f32> = slab
+                let xs: Vec<f32> = slab
                     .iter()
                     .filter(|q| {
                         (q.idx as usize) < self.n_target
@@ -1256,7 +1256,6 @@ impl Prepared {
                     })
                     .map(|q| q.x)
                     .collect();
-                xs.sort_unstable_by(f32::total_cmp);
                 let (tlo, thi) = run_around(&xs, 0.0, t + 2.0 * m);
                 let w0 = (thi - tlo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
                 if tlo.is_finite() && w0 < w - 1e-3 {
@@ -1772,22 +1771,71 @@ fn centroid(points: &[Point3<f32>]) -> Point3<f32> {
     Point3::from(s / points.len().max(1) as f32)
 }
 
-/// The run of sorted values around `x0` with no gap of `gap` or more
-/// between neighbours: `(lo, hi)`, empty (`lo > hi`) when `xs` is. The
-/// first value at or above `x0` (else the last) seeds the run.
+/// The run of values around `x0` with no gap of `gap` or more between
+/// neighbours in sorted order: `(lo, hi)`, empty (`lo > hi`) when `xs` is.
+/// The least value at or above `x0` (else the greatest) seeds the run.
+///
+/// No sort: the values fall in cells `gap` wide, two values in one cell
+/// are less than `gap` apart and an empty cell is a gap, so a run is a
+/// chain of neighbouring cells, each joined to the next when the next
+/// one's least value is less than `gap` above its greatest.
 fn run_around(xs: &[f32], x0: f32, gap: f32) -> (f32, f32) {
+    const CELLS: usize = 64;
+    let (mut lo, mut hi, mut seed) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY);
+    for &v in xs {
+        lo = lo.min(v);
+        hi = hi.max(v);
+        if v >= x0 {
+            seed = seed.min(v);
+        }
+    }
     if xs.is_empty() {
         return (f32::INFINITY, f32::NEG_INFINITY);
     }
-    let k = xs.partition_point(|&v| v < x0).min(xs.len() - 1);
+    if !seed.is_finite() {
+        seed = hi;
+    }
+    let span = (hi - lo) / gap;
+    if span.is_nan() || span >= (CELLS - 1) as f32 {
+        // too many cells (or no finite gap)
+        return run_by_sorting(xs, x0, gap);
+    }
+    let cell = |v: f32| (((v - lo) / gap) as usize).min(CELLS - 1);
+    let mut cells = [(f32::INFINITY, f32::NEG_INFINITY); CELLS];
+    for &v in xs {
+        let c = &mut cells[cell(v)];
+        c.0 = c.0.min(v);
+        c.1 = c.1.max(v);
+    }
+    let k = cell(seed);
     let (mut i, mut j) = (k, k);
-    while i > 0 && xs[i] - xs[i - 1] < gap {
+    while i > 0 && cells[i].0 - cells[i - 1].1 < gap {
         i -= 1;
     }
-    while j + 1 < xs.len() && xs[j + 1] - xs[j] < gap {
+    while j + 1 < CELLS && cells[j + 1].0 - cells[j].1 < gap {
         j += 1;
     }
-    (xs[i], xs[j])
+    (cells[i].0, cells[j].1)
+}
+
+/// [`run_around`] by its definition: `xs` sorted, the least value at or
+/// above `x0` (else the greatest), and its neighbours while they are less
+/// than `gap` apart.
+fn run_by_sorting(xs: &[f32], x0: f32, gap: f32) -> (f32, f32) {
+    let mut s = xs.to_vec();
+    s.sort_unstable_by(f32::total_cmp);
+    let Some(last) = s.len().checked_sub(1) else {
+        return (f32::INFINITY, f32::NEG_INFINITY);
+    };
+    let k = s.partition_point(|&v| v < x0).min(last);
+    let (mut i, mut j) = (k, k);
+    while i > 0 && s[i] - s[i - 1] < gap {
+        i -= 1;
+    }
+    while j < last && s[j + 1] - s[j] < gap {
+        j += 1;
+    }
+    (s[i], s[j])
 }
 
 /// The direction of largest spread of a point set (unit; `x` when degenerate).
@@ -1819,7 +1867,7 @@ fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
 
 #[cfg(test)]
 mod tests {
-    use super::run_around;
+    use super::{run_around, run_by_sorting};
 
     #[test]
     fn a_run_stops_at_a_gap_a_finger_fits_in() {
@@ -1833,5 +1881,37 @@ mod tests {
         assert_eq!(run_around(&xs, 0.0, 0.04), (-0.02, 0.03));
         let (lo, hi) = run_around(&[], 0.0, 0.01);
         assert!(lo > hi);
+        // unsorted input, the same runs
+        let shuffled = [0.025, -0.01, 0.03, -0.02, 0.02, -0.015];
+        assert_eq!(run_around(&shuffled, -0.012, 0.01), (-0.02, -0.01));
+        assert_eq!(run_around(&shuffled, 0.5, 0.01), (0.02, 0.03));
+    }
+
+    #[test]
+    fn runs_found_by_cells_are_the_sorted_runs() {
+        let mut k = 7u32;
+        let mut next = move || {
+            k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (k >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for trial in 0..2000 {
+            let n = 1 + trial % 40;
+            // clustered values over a hand's opening, and sometimes a range
+            // of many more cells than the cell table holds
+            let spread = if trial % 7 == 0 { 2.0 } else { 0.085 };
+            let xs: Vec<f32> = (0..n)
+                .map(|_| {
+                    let c = (next() * 4.0).floor() * 0.25 - 0.5;
+                    (c + next() * 0.3) * spread
+                })
+                .collect();
+            let x0 = (next() - 0.5) * 0.1;
+            let gap = 0.004 + next() * 0.02;
+            assert_eq!(
+                run_around(&xs, x0, gap),
+                run_by_sorting(&xs, x0, gap),
+                "{xs:?} x0 {x0} gap {gap}"
+            );
+        }
     }
 }
