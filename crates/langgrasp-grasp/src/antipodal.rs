@@ -976,8 +976,10 @@ impl Prepared {
             .try_normalize(1e-9)
             .unwrap_or(Vector3::z());
         let mut out = Vec::new();
-        let mut filtered: Vec<FamilyPoint> = Vec::with_capacity(neigh.len());
-        let mut slab: Vec<SlabPoint> = Vec::with_capacity(neigh.len());
+        // (filled once: the compactions below overwrite a prefix and keep
+        // its length)
+        let mut filtered = vec![FamilyPoint::default(); neigh.len()];
+        let mut slab = vec![SlabPoint::default(); neigh.len()];
         // (closing axis, base approach, approach axes) families; every
         // approach of a family is a turn of its base about the closing axis
         #[allow(clippy::type_complexity)]
@@ -1060,7 +1062,6 @@ impl Prepared {
             let y0 = z0.cross(&x);
             // (branch-free compaction: every point is written, the kept
             // ones advance the length)
-            filtered.resize(neigh.len(), FamilyPoint::default());
             let mut kept = 0;
             match roll {
                 // a roll family: x = cφ·t1 + sφ·t2, z0 = a0, y0 = sφ·t1 − cφ·t2
@@ -1089,16 +1090,15 @@ impl Prepared {
                     }
                 }
             }
-            filtered.truncate(kept);
+            let filtered = &filtered[..kept];
             for z in zs {
                 // reachability gates
                 if z.dot(&s.intent.up) > up_lim || z.dot(&ray) < cam_lim {
                     continue;
                 }
                 let (c, sn) = (z.dot(&z0), -z.dot(&y0));
-                slab.resize(filtered.len(), SlabPoint::default());
                 let mut kept = 0;
-                for q in &filtered {
+                for q in filtered {
                     let yy = c * q.u + sn * q.v;
                     let zz = c * q.v - sn * q.u;
                     slab[kept] = SlabPoint {
@@ -1109,8 +1109,7 @@ impl Prepared {
                     };
                     kept += usize::from((yy.abs() <= s.reach_y) & (zz < z_far));
                 }
-                slab.truncate(kept);
-                if let Some(mut c) = self.place(cfg, s, &slab, p, x, z, ray) {
+                if let Some(mut c) = self.place(cfg, s, &slab[..kept], p, x, z, ray) {
                     // a tilted hand on a thin wall (see the module docs)
                     if z.dot(&z0) < TILT_BASE_COS && c.grasp.width_m <= cfg.thin_tilt_width_m {
                         c.quality -= cfg.thin_tilt_penalty;
@@ -1166,12 +1165,11 @@ impl Prepared {
             let half = w * 0.5;
             // (branch-free: the loops below vectorise)
             let (col, inner) = (half + t + m, half - m);
-            let mut lim = f32::INFINITY;
-            for q in slab {
+            let lim = lanes_min(slab, |q| {
                 let dx = (q.x - c).abs();
                 let v = if dx >= inner { q.z - l - m } else { q.z - m };
-                lim = lim.min(if dx <= col { v } else { f32::INFINITY });
-            }
+                if dx <= col { v } else { f32::INFINITY }
+            });
             b = lim - 1e-4;
             capped = false;
             if let Some(sp) = &self.support {
@@ -1230,16 +1228,11 @@ impl Prepared {
                 }
             }
             // content extent
-            let mut lo = f32::INFINITY;
-            let mut hi = f32::NEG_INFINITY;
-            for q in slab {
-                let inside = (q.idx < n_work)
-                    & ((q.x - c).abs() < half - m)
-                    & (q.z > b + m)
-                    & (q.z <= b + l);
-                lo = lo.min(if inside { q.x } else { f32::INFINITY });
-                hi = hi.max(if inside { q.x } else { f32::NEG_INFINITY });
-            }
+            let inside = |q: &SlabPoint| {
+                (q.idx < n_work) & ((q.x - c).abs() < half - m) & (q.z > b + m) & (q.z <= b + l)
+            };
+            let lo = lanes_min(slab, |q| if inside(q) { q.x } else { f32::INFINITY });
+            let hi = -lanes_min(slab, |q| if inside(q) { -q.x } else { f32::INFINITY });
             if !lo.is_finite() && iter == 0 && !restarted {
                 restarted = true;
                 // pre-shaped to the run of target points under the pads
@@ -1530,6 +1523,26 @@ impl Prepared {
         grasp.score = quality;
         Some(Candidate { grasp, quality })
     }
+}
+
+/// The least of `f` over `slab` (`∞` when empty), in eight independent
+/// lanes (the minimum does not depend on the order; one running minimum
+/// would chain every step on the last).
+#[inline(always)]
+fn lanes_min(slab: &[SlabPoint], f: impl Fn(&SlabPoint) -> f32) -> f32 {
+    const L: usize = 8;
+    let mut acc = [f32::INFINITY; L];
+    let chunks = slab.chunks_exact(L);
+    let rest = chunks.remainder();
+    for ch in chunks {
+        for (a, q) in acc.iter_mut().zip(ch) {
+            *a = a.min(f(q));
+        }
+    }
+    for (a, q) in acc.iter_mut().zip(rest) {
+        *a = a.min(f(q));
+    }
+    acc.into_iter().fold(f32::INFINITY, f32::min)
 }
 
 /// Whether most of a pad past a part lies behind what the camera saw: of
