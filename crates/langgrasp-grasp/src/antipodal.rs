@@ -9,7 +9,9 @@
 //!    so target membership survives; normals are estimated on the result
 //!    (`langgrasp_pcl::estimate_normals`, oriented toward the camera) unless
 //!    the region brings its own. The obstacle cloud is the downsampled
-//!    region plus the downsampled context, in a kiddo kd-tree. With
+//!    region plus the downsampled context; its points off the support
+//!    (below) near the target fill a uniform grid for the samples'
+//!    fixed-radius neighbourhoods (the `near` module). With
 //!    `support_plane`, the support under the target (table top, shelf
 //!    board) is fitted with RANSAC on the up-facing non-target points (and
 //!    the context); its points (height below a noise band, in a
@@ -166,6 +168,7 @@
 use crate::collision::{CollisionChecker, Tree, build_tree};
 use crate::error::GraspError;
 use crate::freespace::{FreeSpace, estimate_pitch, finger_occlusion, occluded_share};
+use crate::near::NearGrid;
 use crate::post::{Finish, finish};
 use crate::select::TaskConfig;
 use crate::support::Support;
@@ -662,7 +665,8 @@ struct Prepared {
     /// Per obstacle: part of the support surface (ignored as a point).
     on_support: Vec<bool>,
     support: Option<Support>,
-    tree: Tree,
+    /// The obstacles off the support, for the samples' neighbourhoods.
+    near: NearGrid,
     /// What the camera saw to be free.
     free: Option<FreeSpace>,
     /// Per work point: a non-target point farther than [`PART_GAP_M`] from
@@ -781,6 +785,22 @@ impl Prepared {
             Some(s) => support_points(s, &obstacles, &tree, cfg.voxel_m),
             None => vec![false; obstacles.len()],
         };
+        let near = {
+            let (_, _, r) = hand_reach(cfg);
+            let mut lo = Vector3::repeat(f32::INFINITY);
+            let mut hi = Vector3::repeat(f32::NEG_INFINITY);
+            for p in &work.points[..n_target] {
+                lo = lo.inf(&p.coords);
+                hi = hi.sup(&p.coords);
+            }
+            let pad = r * 1.001 + 1e-4;
+            NearGrid::new(
+                &obstacles,
+                |i| !on_support[i],
+                (lo.add_scalar(-pad), hi.add_scalar(pad)),
+                r,
+            )
+        };
         let free = {
             let t = &work.points[..n_target];
             let mut ranges: Vec<f32> = t
@@ -834,7 +854,7 @@ impl Prepared {
             obstacles,
             on_support,
             support,
-            tree,
+            near,
             free,
             far,
             proper_part,
@@ -872,12 +892,7 @@ impl Prepared {
                 &mut rng,
             )
         };
-        let g = &cfg.gripper;
-        let m = cfg.clearance_m;
-        let reach_x = g.max_opening_m * 0.5 + cfg.width_margin_m + g.finger_thickness_m + m;
-        let reach_y = g.finger_width_m * 0.5 + m;
-        let reach_z = g.finger_length_m;
-        let r_near = (reach_x * reach_x + reach_y * reach_y + reach_z * reach_z).sqrt();
+        let (reach_x, reach_y, r_near) = hand_reach(cfg);
         let ctx = SampleCtx {
             cfg,
             intent,
@@ -915,13 +930,8 @@ impl Prepared {
         // every obstacle within reach of a hand at p (off the support), in
         // one query; the target among them within half the opening frames
         // the sample
-        let neigh: Vec<(Vector3<f32>, u32)> = self
-            .tree
-            .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], s.r_near2)
-            .iter()
-            .filter(|q| !self.on_support[q.item as usize])
-            .map(|q| (self.obstacles[q.item as usize] - p, q.item))
-            .collect();
+        let mut neigh: Vec<(Vector3<f32>, u32)> = Vec::with_capacity(1024);
+        self.near.within(&p, s.r_near2, &mut neigh);
         let r_axis = cfg.gripper.max_opening_m * 0.5;
         let r_axis2 = r_axis * r_axis;
         let n_target = self.n_target as u32;
@@ -1523,6 +1533,19 @@ impl Prepared {
         grasp.score = quality;
         Some(Candidate { grasp, quality })
     }
+}
+
+/// The hand's reach from a sample: along the closing axis and across the
+/// fingers (each with the clearance), and the radius of the ball that
+/// holds the hand's slab up to the fingertips, metres.
+fn hand_reach(cfg: &AntipodalConfig) -> (f32, f32, f32) {
+    let g = &cfg.gripper;
+    let m = cfg.clearance_m;
+    let reach_x = g.max_opening_m * 0.5 + cfg.width_margin_m + g.finger_thickness_m + m;
+    let reach_y = g.finger_width_m * 0.5 + m;
+    let reach_z = g.finger_length_m;
+    let r_near = (reach_x * reach_x + reach_y * reach_y + reach_z * reach_z).sqrt();
+    (reach_x, reach_y, r_near)
 }
 
 /// The least of `f` over `slab` (`∞` when empty), in eight independent

@@ -5,7 +5,7 @@
 //!
 //! - [`AntipodalGraspDetector`] (the default [`langgrasp_core::GraspDetector`]):
 //!   geometric antipodal sampling on the region cloud, full swept-gripper
-//!   collision checks against the context with a kd-tree, scoring, NMS and
+//!   collision checks against the context with uniform grids, scoring, NMS and
 //!   task-aware selection ([`select`]);
 //! - `OnnxGraspDetector` (cargo feature `onnx`): a generic adapter for an
 //!   exported grasp network with GraspNet-format outputs, post-processed by
@@ -18,6 +18,7 @@ pub mod antipodal;
 pub mod collision;
 pub mod error;
 mod freespace;
+mod near;
 pub mod nms;
 pub mod npy;
 #[cfg(feature = "onnx")]
