@@ -165,7 +165,7 @@
 //!    context with no margin (both binned in grids: a query visits only the
 //!    cells along each box), until `max_grasps` are kept.
 
-use crate::collision::{CollisionChecker, Tree, build_tree};
+use crate::collision::{CollisionChecker, build_tree};
 use crate::error::GraspError;
 use crate::freespace::{FreeSpace, estimate_pitch, finger_occlusion, occluded_share};
 use crate::near::NearGrid;
@@ -780,9 +780,8 @@ impl Prepared {
         } else {
             None
         };
-        let tree = build_tree(&obstacles);
         let on_support: Vec<bool> = match &support {
-            Some(s) => support_points(s, &obstacles, &tree, cfg.voxel_m),
+            Some(s) => support_points(s, &obstacles, cfg.voxel_m),
             None => vec![false; obstacles.len()],
         };
         let near = {
@@ -1777,8 +1776,11 @@ fn spread_samples(
 /// neighbourhood that is low too (median height within `2·voxel` under
 /// half the band), so a thin part lying on the support (a blade, a lid)
 /// stays an obstacle even where depth noise pushes single points down.
-fn support_points(s: &Support, points: &[Point3<f32>], tree: &Tree, voxel_m: f32) -> Vec<bool> {
+fn support_points(s: &Support, points: &[Point3<f32>], voxel_m: f32) -> Vec<bool> {
     let r = 2.0 * voxel_m;
+    let all = (Vector3::repeat(f32::MIN), Vector3::repeat(f32::MAX));
+    let grid = NearGrid::new(points, |_| true, all, r);
+    let mut near = Vec::new();
     let mut hs: Vec<f32> = Vec::new();
     points
         .iter()
@@ -1786,12 +1788,10 @@ fn support_points(s: &Support, points: &[Point3<f32>], tree: &Tree, voxel_m: f32
             if !s.is_support(p) {
                 return false;
             }
+            near.clear();
+            grid.within(p, r * r, &mut near);
             hs.clear();
-            hs.extend(
-                tree.within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], r * r)
-                    .iter()
-                    .map(|q| s.height(&points[q.item as usize])),
-            );
+            hs.extend(near.iter().map(|&(_, i)| s.height(&points[i as usize])));
             if hs.len() < 3 {
                 return true;
             }
