@@ -1903,7 +1903,7 @@ fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
 
 #[cfg(test)]
 mod tests {
-    use super::{run_around, run_by_sorting};
+    use super::{SlabPoint, lanes_min, run_around, run_by_sorting};
 
     #[test]
     fn a_run_stops_at_a_gap_a_finger_fits_in() {
@@ -1921,6 +1921,35 @@ mod tests {
         let shuffled = [0.025, -0.01, 0.03, -0.02, 0.02, -0.015];
         assert_eq!(run_around(&shuffled, -0.012, 0.01), (-0.02, -0.01));
         assert_eq!(run_around(&shuffled, 0.5, 0.01), (0.02, 0.03));
+    }
+
+    #[test]
+    fn lane_minimum_is_the_minimum() {
+        let mut k = 11u32;
+        let mut next = move || {
+            k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (k >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        };
+        // every length around the lane count, and empty
+        for n in 0..40 {
+            let slab: Vec<SlabPoint> = (0..n)
+                .map(|i| SlabPoint {
+                    x: next(),
+                    y: next(),
+                    z: next(),
+                    idx: i as u32,
+                })
+                .collect();
+            let f = |q: &SlabPoint| {
+                if q.idx.is_multiple_of(3) {
+                    f32::INFINITY
+                } else {
+                    q.x - q.z
+                }
+            };
+            let want = slab.iter().map(f).fold(f32::INFINITY, f32::min);
+            assert_eq!(lanes_min(&slab, f), want, "n = {n}");
+        }
     }
 
     #[test]
