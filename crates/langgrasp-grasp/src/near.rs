@@ -5,17 +5,36 @@
 //! wide answers that by scanning the cells that meet the query's bounding
 //! cube, row by row (the points of one row of cells are contiguous), and
 //! testing `‖q − c‖² ≤ r²` — no tree descent, and the result goes straight
-//! into the caller's list.
+//! into the caller's list. Points spread over a box too large for such
+//! cells in a dense table of at most `8n + 4096` (a stray depth reading
+//! metres behind the scene) would make the cells coarse and every query
+//! scan a crowd: those go to a kd-tree instead, which adapts.
 
+use crate::collision::{Tree, build_tree};
+use kiddo::SquaredEuclidean;
 use nalgebra::{Point3, Vector3};
+
+/// Coarsest cell, in multiples of the wanted one, before the points go to
+/// a kd-tree instead.
+const MAX_COARSENING: f32 = 4.0;
 
 /// Cells across the query radius: the scanned cube is about
 /// `2r·(1 + 1/CELLS_PER_RADIUS)` wide.
 const CELLS_PER_RADIUS: f32 = 3.0;
 
-/// The grid over the points that can be found.
+/// The points that can be found: a dense grid, or a kd-tree over a spread.
+pub(crate) enum NearGrid {
+    Dense(Dense),
+    Tree {
+        tree: Tree,
+        points: Vec<Point3<f32>>,
+        ids: Vec<u32>,
+    },
+}
+
+/// The dense grid.
 #[derive(Debug, Clone)]
-pub(crate) struct NearGrid {
+pub(crate) struct Dense {
     lo: [f32; 3],
     inv_cell: f32,
     dims: [usize; 3],
@@ -57,7 +76,7 @@ impl NearGrid {
             }
         }
         if kept.is_empty() {
-            return NearGrid {
+            return NearGrid::Dense(Dense {
                 lo: [0.0; 3],
                 inv_cell: 1.0,
                 dims: [1, 1, 1],
@@ -66,17 +85,26 @@ impl NearGrid {
                 ys: Vec::new(),
                 zs: Vec::new(),
                 ids: Vec::new(),
-            };
+            });
         }
         // cells r/3 wide, coarser when that would be many more cells than
         // points
-        let mut cell = (radius_m / CELLS_PER_RADIUS).max(1e-4);
+        let want = (radius_m / CELLS_PER_RADIUS).max(1e-4);
+        let mut cell = want;
         let dims_for = |c: f32| [0, 1, 2].map(|k| ((hi[k] - lo[k]) / c) as usize + 1);
         let mut dims = dims_for(cell);
         let most = 8 * kept.len() + 4096;
         while dims.iter().map(|&d| d as f64).product::<f64>() > most as f64 {
             cell *= 1.5;
             dims = dims_for(cell);
+        }
+        if cell > MAX_COARSENING * want {
+            let points: Vec<Point3<f32>> = kept.iter().map(|&i| points[i as usize]).collect();
+            return NearGrid::Tree {
+                tree: build_tree(&points),
+                points,
+                ids: kept,
+            };
         }
         let inv_cell = 1.0 / cell;
         let flat = |p: &Point3<f32>| {
@@ -101,7 +129,7 @@ impl NearGrid {
             let p = &points[i as usize];
             (xs[s], ys[s], zs[s], ids[s]) = (p.x, p.y, p.z, i);
         }
-        NearGrid {
+        NearGrid::Dense(Dense {
             lo,
             inv_cell,
             dims,
@@ -110,12 +138,29 @@ impl NearGrid {
             ys,
             zs,
             ids,
-        }
+        })
     }
 
     /// Appends to `out` every point within `sqrt(r2)` of `c` (inclusive)
-    /// as (its offset from `c`, its index), in grid order.
+    /// as (its offset from `c`, its index), in grid (or tree) order.
     pub(crate) fn within(&self, c: &Point3<f32>, r2: f32, out: &mut Vec<(Vector3<f32>, u32)>) {
+        match self {
+            NearGrid::Dense(d) => d.within(c, r2, out),
+            NearGrid::Tree { tree, points, ids } => {
+                if r2.is_nan() || r2 < 0.0 {
+                    return;
+                }
+                for q in tree.within_unsorted::<SquaredEuclidean>(&[c.x, c.y, c.z], r2) {
+                    let k = q.item as usize;
+                    out.push((points[k] - c, ids[k]));
+                }
+            }
+        }
+    }
+}
+
+impl Dense {
+    fn within(&self, c: &Point3<f32>, r2: f32, out: &mut Vec<(Vector3<f32>, u32)>) {
         if self.ids.is_empty() || r2.is_nan() || r2 < 0.0 {
             return;
         }
@@ -175,6 +220,7 @@ mod tests {
         let bounds = (Vector3::new(0.02, 0.0, 0.0), Vector3::new(0.35, 0.3, 0.05));
         let r = 0.06f32;
         let grid = NearGrid::new(&pts, keep, bounds, r);
+        assert!(matches!(grid, NearGrid::Dense(_)));
         for q in 0..200 {
             // queries inside, at the edge of and outside the bounds
             let c = Point3::new(next() * 0.6 - 0.1, next() * 0.5 - 0.1, next() * 0.1);
@@ -200,6 +246,34 @@ mod tests {
         assert!(!out.is_empty());
         for (d, i) in out {
             assert!((pts[i as usize] - c - d).norm() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn a_spread_cloud_goes_to_the_tree_and_finds_the_same() {
+        // a cluster and two stray readings metres away: a dense table of
+        // cells r/3 wide would be far too big
+        let mut pts: Vec<Point3<f32>> = (0..400)
+            .map(|i| Point3::new((i % 20) as f32 * 0.004, (i / 20) as f32 * 0.004, 0.0))
+            .collect();
+        pts.push(Point3::new(5.0, -3.0, 8.0));
+        pts.push(Point3::new(-4.0, 6.0, -2.0));
+        let all = (Vector3::repeat(f32::MIN), Vector3::repeat(f32::MAX));
+        let r = 0.01f32;
+        let grid = NearGrid::new(&pts, |_| true, all, r);
+        assert!(matches!(grid, NearGrid::Tree { .. }));
+        for c in [Point3::new(0.03, 0.03, 0.0), Point3::new(5.0, -3.0, 8.005)] {
+            let mut got = Vec::new();
+            grid.within(&c, r * r, &mut got);
+            for &(d, i) in &got {
+                assert!((pts[i as usize] - c - d).norm() < 1e-6);
+            }
+            let mut got: Vec<u32> = got.iter().map(|&(_, i)| i).collect();
+            got.sort_unstable();
+            let want: Vec<u32> = (0..pts.len() as u32)
+                .filter(|&i| (pts[i as usize] - c).norm_squared() <= r * r)
+                .collect();
+            assert_eq!(got, want);
         }
     }
 
