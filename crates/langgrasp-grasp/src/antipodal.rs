@@ -1925,11 +1925,8 @@ mod tests {
 
     #[test]
     fn lane_minimum_is_the_minimum() {
-        let mut k = 11u32;
-        let mut next = move || {
-            k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (k >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-        };
+        let mut u = crate::test_uniform(11);
+        let mut next = move || u() - 0.5;
         // every length around the lane count, and empty
         for n in 0..40 {
             let slab: Vec<SlabPoint> = (0..n)
@@ -1954,11 +1951,7 @@ mod tests {
 
     #[test]
     fn runs_found_by_cells_are_the_sorted_runs() {
-        let mut k = 7u32;
-        let mut next = move || {
-            k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (k >> 8) as f32 / (1u32 << 24) as f32
-        };
+        let mut next = crate::test_uniform(7);
         for trial in 0..2000 {
             let n = 1 + trial % 40;
             // clustered values over a hand's opening, and sometimes a range

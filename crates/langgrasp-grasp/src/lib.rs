@@ -37,3 +37,14 @@ pub use npy::{
 #[cfg(feature = "onnx")]
 pub use onnx::{OnnxConfig, OnnxGraspDetector};
 pub use select::{TaskConfig, task_term};
+
+/// A deterministic draw uniform in `[0, 1)` for tests (a 32-bit LCG seeded
+/// with `seed`).
+#[cfg(test)]
+pub(crate) fn test_uniform(seed: u32) -> impl FnMut() -> f32 {
+    let mut k = seed;
+    move || {
+        k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (k >> 8) as f32 / (1u32 << 24) as f32
+    }
+}

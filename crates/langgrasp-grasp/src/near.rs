@@ -208,11 +208,7 @@ mod tests {
 
     #[test]
     fn finds_exactly_the_points_within_the_radius() {
-        let mut k = 3u32;
-        let mut next = move || {
-            k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (k >> 8) as f32 / (1u32 << 24) as f32
-        };
+        let mut next = crate::test_uniform(3);
         let pts: Vec<Point3<f32>> = (0..3000)
             .map(|_| Point3::new(next() * 0.4, next() * 0.3, next() * 0.05))
             .collect();
