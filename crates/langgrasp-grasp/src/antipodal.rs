@@ -786,19 +786,8 @@ impl Prepared {
         };
         let near = {
             let (_, _, r) = hand_reach(cfg);
-            let mut lo = Vector3::repeat(f32::INFINITY);
-            let mut hi = Vector3::repeat(f32::NEG_INFINITY);
-            for p in &work.points[..n_target] {
-                lo = lo.inf(&p.coords);
-                hi = hi.sup(&p.coords);
-            }
-            let pad = r * 1.001 + 1e-4;
-            NearGrid::new(
-                &obstacles,
-                |i| !on_support[i],
-                (lo.add_scalar(-pad), hi.add_scalar(pad)),
-                r,
-            )
+            let bounds = widened(&work.points[..n_target], r * 1.001 + 1e-4);
+            NearGrid::new(&obstacles, |i| !on_support[i], bounds, r)
         };
         let free = {
             let t = &work.points[..n_target];
@@ -870,13 +859,7 @@ impl Prepared {
             + g.finger_length_m
             + g.palm_depth_m
             + cfg.approach_sweep_m;
-        let mut lo = Vector3::repeat(f32::INFINITY);
-        let mut hi = Vector3::repeat(f32::NEG_INFINITY);
-        for p in &self.work[..self.n_target] {
-            lo = lo.inf(&p.coords);
-            hi = hi.sup(&p.coords);
-        }
-        (lo.add_scalar(-reach), hi.add_scalar(reach))
+        widened(&self.work[..self.n_target], reach)
     }
 
     fn candidates(&self, cfg: &AntipodalConfig, intent: &GraspIntent) -> Vec<Candidate> {
@@ -1532,6 +1515,17 @@ impl Prepared {
         grasp.score = quality;
         Some(Candidate { grasp, quality })
     }
+}
+
+/// The bounding box of `points` widened by `by` on every side.
+fn widened(points: &[Point3<f32>], by: f32) -> (Vector3<f32>, Vector3<f32>) {
+    let mut lo = Vector3::repeat(f32::INFINITY);
+    let mut hi = Vector3::repeat(f32::NEG_INFINITY);
+    for p in points {
+        lo = lo.inf(&p.coords);
+        hi = hi.sup(&p.coords);
+    }
+    (lo.add_scalar(-by), hi.add_scalar(by))
 }
 
 /// The hand's reach from a sample: along the closing axis and across the
