@@ -1219,7 +1219,8 @@ impl Prepared {
                     }
                 }
             }
-            // content extent
+            // content extent (two passes, each vectorised: one pass keeping
+            // both minima did not vectorise and was slower)
             let inside = |q: &SlabPoint| {
                 (q.idx < n_work) & ((q.x - c).abs() < half - m) & (q.z > b + m) & (q.z <= b + l)
             };
@@ -1945,6 +1946,31 @@ mod tests {
 
     #[test]
     fn runs_found_by_cells_are_the_sorted_runs() {
+        // the run as a connected set, without sorting or cells: from the
+        // seed, take in any value less than `gap` beyond either end until
+        // none is left
+        let grown = |xs: &[f32], x0: f32, gap: f32| {
+            let above = xs.iter().copied().filter(|&v| v >= x0).reduce(f32::min);
+            let seed = above.unwrap_or_else(|| xs.iter().copied().fold(f32::MIN, f32::max));
+            let (mut lo, mut hi) = (seed, seed);
+            loop {
+                let l = xs
+                    .iter()
+                    .copied()
+                    .filter(|&v| v < lo && lo - v < gap)
+                    .reduce(f32::min);
+                let h = xs
+                    .iter()
+                    .copied()
+                    .filter(|&v| v > hi && v - hi < gap)
+                    .reduce(f32::max);
+                if l.is_none() && h.is_none() {
+                    return (lo, hi);
+                }
+                lo = l.unwrap_or(lo);
+                hi = h.unwrap_or(hi);
+            }
+        };
         let mut next = crate::test_uniform(7);
         for trial in 0..2000 {
             let n = 1 + trial % 40;
@@ -1959,11 +1985,13 @@ mod tests {
                 .collect();
             let x0 = (next() - 0.5) * 0.1;
             let gap = 0.004 + next() * 0.02;
+            let want = grown(&xs, x0, gap);
             assert_eq!(
-                run_around(&xs, x0, gap),
                 run_by_sorting(&xs, x0, gap),
+                want,
                 "{xs:?} x0 {x0} gap {gap}"
             );
+            assert_eq!(run_around(&xs, x0, gap), want, "{xs:?} x0 {x0} gap {gap}");
         }
     }
 }
