@@ -14,7 +14,7 @@
 //!    fixed-radius neighbourhoods (the `near` module). With
 //!    `support_plane`, the support under the target (table top, shelf
 //!    board) is fitted with RANSAC on the up-facing non-target points (and
-//!    the context); its points (height below a noise band, in a
+//!    the context) and refitted by trimmed least squares; its points (height below a noise band, in a
 //!    neighbourhood whose median height is below half the band, so a thin
 //!    part lying on it stays an obstacle) are dropped and the plane is an
 //!    exact obstacle instead: every gripper box stays `support_clearance_m`

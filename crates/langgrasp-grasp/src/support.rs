@@ -7,7 +7,10 @@
 //! the table (no depth left on a 1 cm handle) or make every top-down grasp
 //! collide. Instead the plane `n·p + d = 0` (normal `n` toward `up`) is
 //! fitted robustly with RANSAC ([`langgrasp_pcl::fit_plane_ransac`]) on the
-//! non-target points; points of height `h = n·p + d < band` are dropped
+//! non-target points, then refitted by least squares on the points within
+//! `max(2σ̂, 1.5 mm)` of it, three times (RANSAC's 4 mm inlier band takes
+//! in the feet of walls and the undersides of items lying on the support,
+//! all above it, and tilts by up to a degree for them); points of height `h = n·p + d < band` are dropped
 //! from the obstacles and the contents (`band = clamp(3σ̂, …)`, with
 //! `σ̂ = 1.4826 · median|h|` over the points within 1 cm of the plane),
 //! and the gripper is kept `clearance` above the plane exactly: for a box
@@ -17,7 +20,7 @@
 //! `n_· = n · axis`.
 
 use langgrasp_core::{Grasp, Gripper, PointCloud};
-use langgrasp_pcl::{RansacParams, fit_plane_ransac};
+use langgrasp_pcl::{Plane, RansacParams, fit_plane_least_squares, fit_plane_ransac};
 use nalgebra::{Point3, Vector3};
 
 /// A support plane below the target.
@@ -74,15 +77,12 @@ impl Support {
             if fit.inliers.len() < MIN_INLIERS {
                 return None;
             }
-            let mut normal = fit.plane.normal.into_inner();
-            let mut d = fit.plane.d;
-            if normal.dot(up) < 0.0 {
-                normal = -normal;
-                d = -d;
-            }
+            let (mut normal, mut d) = upward(&fit.plane, up);
             let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
             let above = target.iter().filter(|p| h(p) > -0.01).count();
             if normal.dot(up) >= cos_tilt && above * 10 >= target.len() * 8 {
+                (normal, d) = trimmed_refit(&rest, normal, d, up, cos_tilt);
+                let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
                 let mut res: Vec<f32> = rest
                     .iter()
                     .map(|p| h(p).abs())
@@ -138,9 +138,119 @@ impl Support {
     }
 }
 
+/// The plane's normal and offset, the normal turned toward `up`.
+fn upward(plane: &Plane, up: &Vector3<f32>) -> (Vector3<f32>, f32) {
+    let n = plane.normal.into_inner();
+    if n.dot(up) < 0.0 {
+        (-n, -plane.d)
+    } else {
+        (n, plane.d)
+    }
+}
+
+/// Rounds of [`trimmed_refit`].
+const REFIT_ROUNDS: usize = 3;
+/// Least half-width of the band [`trimmed_refit`] fits, metres.
+const REFIT_MIN_BAND_M: f32 = 0.0015;
+
+/// The RANSAC plane refitted by least squares on the points within
+/// `max(2σ̂, 1.5 mm)` of it (`σ̂` as for the band, about the median
+/// height), [`REFIT_ROUNDS`] times. RANSAC's inlier band (4 mm) takes in
+/// the feet of the walls and the undersides of items lying on the support,
+/// all on one side of it, and its own least-squares refinement tilts by
+/// up to a degree for them: 1.5 mm over 10 cm of shelf, as much as the
+/// fingertips' clearance. A refit that would leave too few points or turn
+/// past [`MAX_TILT_DEG`] is not taken.
+fn trimmed_refit(
+    points: &[Point3<f32>],
+    mut normal: Vector3<f32>,
+    mut d: f32,
+    up: &Vector3<f32>,
+    cos_tilt: f32,
+) -> (Vector3<f32>, f32) {
+    let mut hs: Vec<f32> = Vec::new();
+    let mut band: Vec<Point3<f32>> = Vec::new();
+    for _ in 0..REFIT_ROUNDS {
+        let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
+        hs.clear();
+        hs.extend(points.iter().map(h).filter(|v| v.abs() < 0.01));
+        if hs.len() < MIN_INLIERS {
+            break;
+        }
+        let mid = hs.len() / 2;
+        let med = *hs.select_nth_unstable_by(mid, f32::total_cmp).1;
+        for v in hs.iter_mut() {
+            *v = (*v - med).abs();
+        }
+        let mad = *hs.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let tau = (2.0 * 1.4826 * mad).max(REFIT_MIN_BAND_M);
+        band.clear();
+        band.extend(points.iter().filter(|p| (h(p) - med).abs() < tau));
+        if band.len() < MIN_INLIERS {
+            break;
+        }
+        let Some(pl) = fit_plane_least_squares(&band) else {
+            break;
+        };
+        let (n, nd) = upward(&pl, up);
+        if n.dot(up) < cos_tilt {
+            break;
+        }
+        (normal, d) = (n, nd);
+    }
+    (normal, d)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A shelf in a cabinet's corner (±0.3 mm of noise, as the simulated
+    /// camera gives at 0.65 m), the feet of its back and side walls and a
+    /// flat blade lying on it all within RANSAC's 4 mm of the board: the
+    /// fitted plane is the board's, not tilted toward the walls' feet.
+    #[test]
+    fn the_walls_feet_do_not_tilt_the_shelf() {
+        let mut rng = crate::test_uniform(11);
+        let mut shelf = Vec::new();
+        for i in 0..80 {
+            for j in 0..60 {
+                let (x, y) = (-0.12 + 0.003 * i as f32, -0.12 + 0.003 * j as f32);
+                shelf.push(Point3::new(x, y, 0.0006 * (rng() - 0.5)));
+            }
+        }
+        // walls at y = 0.06 and x = 0.12, sampled every 3 mm up from the board
+        for k in 0..40 {
+            let z = 0.003 * k as f32;
+            for i in 0..80 {
+                shelf.push(Point3::new(-0.12 + 0.003 * i as f32, 0.06, z));
+            }
+            for j in 0..60 {
+                shelf.push(Point3::new(0.12, -0.12 + 0.003 * j as f32, z));
+            }
+        }
+        // a blade 2 mm thick lying in the corner
+        for i in 0..30 {
+            for j in 0..8 {
+                shelf.push(Point3::new(
+                    0.02 + 0.003 * i as f32,
+                    0.03 + 0.003 * j as f32,
+                    0.002,
+                ));
+            }
+        }
+        let item: Vec<Point3<f32>> = (0..40)
+            .map(|i| Point3::new(0.001 * i as f32, 0.0, 0.004))
+            .collect();
+        let up = Vector3::z();
+        let s = Support::fit(&shelf, &item, &up, 0.005, 0.008, 0.002).unwrap();
+        let tilt = s.normal.dot(&up).min(1.0).acos().to_degrees();
+        assert!(tilt < 0.05, "tilted by {tilt}°");
+        for p in [Point3::new(0.0, 0.0, 0.0), Point3::new(0.1, 0.05, 0.0)] {
+            let h = s.height(&p);
+            assert!(h.abs() < 3e-4, "the board at {p} is {h} m off the plane");
+        }
+    }
 
     /// A noisy table (uniform ±2.5 mm) with an item above it: the fitted
     /// plane is the table's mid-plane, the band covers the noise.

@@ -780,3 +780,70 @@ fn a_part_grasp_stops_where_the_camera_cannot_see_past_the_part() {
         );
     }
 }
+
+/// A curved rod lying on a shelf (a C of 8 mm rod, 2.5 cm radius, open
+/// toward −x), seen by a camera 28° above the shelf, a box standing 1 cm
+/// outside its middle. Over the hand's opening the C's principal axis is
+/// its chord (along y): right at the middle, which the box leaves no room
+/// to pinch, and along the rod toward the ends. A hand from above must
+/// close across the rod where it is, along the rod's own direction at the
+/// sample.
+#[test]
+fn a_curved_rod_is_pinched_across_where_it_is() {
+    let cam = Point3::new(0.0, -0.57, 0.31);
+    let (radius, rod) = (0.025f32, 0.004f32);
+    let half = std::f32::consts::FRAC_PI_2;
+    let centre_at = |a: f32| Point3::new(radius * a.cos(), radius * a.sin(), rod);
+    let mut pts = Vec::new();
+    for i in 0..=80 {
+        let a = -half + std::f32::consts::PI * i as f32 / 80.0;
+        let m = Vector3::new(a.cos(), a.sin(), 0.0);
+        for j in 0..24 {
+            let b = std::f32::consts::TAU * j as f32 / 24.0;
+            let n = m * b.cos() + Vector3::z() * b.sin();
+            let p = centre_at(a) + n * rod;
+            if n.dot(&(cam - p)) > 0.0 {
+                pts.push(p);
+            }
+        }
+    }
+    let c_rod = PointCloud::from_points(pts);
+    let table = plane_z(0.0, (-0.15, 0.15), (-0.15, 0.15), 0.003);
+    let axes = [Vector3::x(), Vector3::y(), Vector3::z()];
+    let block = box_surface(
+        Point3::new(0.05, 0.0, 0.02),
+        axes,
+        [0.01, 0.02, 0.02],
+        0.003,
+    );
+    let ctx = merge(&[&c_rod, &table, &block]);
+    let loc = Localization {
+        region: c_rod.clone(),
+        context: Some(ctx.clone()),
+        target: Some((0..c_rod.len() as u32).collect()),
+    };
+    let mut it = intent("rod");
+    it.camera_position = cam;
+    let grasps = detector().detect(&loc, &it).unwrap();
+    assert!(!grasps.is_empty(), "no grasp on the rod");
+    assert_collision_free(&grasps, &ctx);
+    let g = &grasps[0];
+    // the rod's centre line nearest the grasp, and its direction there
+    let c = g.pose.translation.vector;
+    let (mut best, mut tangent) = (f32::INFINITY, Vector3::x());
+    for i in 0..=720 {
+        let a = -half + std::f32::consts::PI * i as f32 / 720.0;
+        let q = centre_at(a);
+        let d = ((q.x - c.x).powi(2) + (q.y - c.y).powi(2)).sqrt();
+        if d < best {
+            best = d;
+            tangent = Vector3::new(-a.sin(), a.cos(), 0.0);
+        }
+    }
+    assert!(best < 0.008, "the grasp is {best} m off the rod: {g:?}");
+    assert!(g.width_m < 0.03, "{g:?}");
+    assert!(
+        g.closing_axis().dot(&tangent).abs() < 0.4,
+        "closing along the rod: {g:?}"
+    );
+}

@@ -44,6 +44,6 @@ pub use localize::{
 pub use morph::{KernelShape, RunMask, StructuringElement, dilate, dilate_reference, dilate_runs};
 pub use normals::{estimate_normals, estimate_normals_radius};
 pub use outlier::remove_statistical_outliers;
-pub use plane::{Plane, PlaneFit, RansacParams, fit_plane_ransac};
+pub use plane::{Plane, PlaneFit, RansacParams, fit_plane_least_squares, fit_plane_ransac};
 pub use ply::{PlyFormat, read_ply, read_ply_bytes, write_ply, write_ply_bytes};
 pub use voxel::voxel_downsample;

@@ -196,6 +196,26 @@ pub fn fit_plane_ransac(cloud: &PointCloud, params: &RansacParams) -> Result<Pla
     Ok(PlaneFit { plane, inliers })
 }
 
+/// The least-squares plane through `points` (total least squares: the
+/// normal is the covariance's smallest eigenvector, the plane passes
+/// through the centroid). `None` with fewer than 3 points, or when they
+/// are collinear or not finite.
+///
+/// ```
+/// use langgrasp_pcl::fit_plane_least_squares;
+/// use nalgebra::Point3;
+/// let pts: Vec<Point3<f32>> = (0..25)
+///     .map(|k| Point3::new((k % 5) as f32, (k / 5) as f32, 2.0))
+///     .collect();
+/// let plane = fit_plane_least_squares(&pts).unwrap();
+/// assert!(plane.normal.z.abs() > 0.999);
+/// assert!(plane.signed_distance(&Point3::new(7.0, -3.0, 2.0)).abs() < 1e-5);
+/// ```
+pub fn fit_plane_least_squares(points: &[Point3<f32>]) -> Option<Plane> {
+    let idx: Vec<usize> = (0..points.len()).collect();
+    refine(points, &idx)
+}
+
 /// Least-squares plane through points (PCA), `None` when degenerate.
 fn refine(pts: &[Point3<f32>], idx: &[usize]) -> Option<Plane> {
     if idx.len() < 3 {
@@ -217,6 +237,13 @@ fn refine(pts: &[Point3<f32>], idx: &[usize]) -> Option<Plane> {
         .iter()
         .enumerate()
         .min_by(|a, b| a.1.total_cmp(b.1))?;
+    // collinear (or coincident) points span no plane: the two smaller
+    // eigenvalues both vanish next to the largest
+    let mut ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
+    ev.sort_by(f64::total_cmp);
+    if ev[1].partial_cmp(&(1e-10 * ev[2])) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
     let nrm = eig.eigenvectors.column(imin).into_owned();
     let len = nrm.norm();
     if !(len > 0.0 && len.is_finite()) {

@@ -4,7 +4,7 @@ use langgrasp_core::nalgebra::{Point3, Vector3};
 use langgrasp_core::{Error, PointCloud};
 use langgrasp_pcl::{
     PclError, RansacParams, estimate_normals, estimate_normals_radius, euclidean_clusters,
-    fit_plane_ransac, remove_statistical_outliers, voxel_downsample,
+    fit_plane_least_squares, fit_plane_ransac, remove_statistical_outliers, voxel_downsample,
 };
 use proptest::prelude::*;
 use std::collections::HashMap;
@@ -257,6 +257,27 @@ fn ransac_finds_the_table_deterministically() {
     assert_eq!(fit, again);
     let other = fit_plane_ransac(&c, &RansacParams { seed: 9, ..params }).unwrap();
     assert!(other.plane.normal.dot(&true_n).abs() > 0.999);
+}
+
+#[test]
+fn least_squares_plane_recovers_the_tilt_and_refuses_lines() {
+    let c = tilted_plane(30, 0.002);
+    let pl = fit_plane_least_squares(&c.points).unwrap();
+    let true_n = Vector3::new(0.2, -0.1, -1.0).normalize();
+    // 900 points of ±1 mm uniform noise over 30 cm: the normal within 0.1°
+    assert!(pl.normal.dot(&true_n).abs() > 0.999_998, "{:?}", pl.normal);
+    let on = Point3::new(0.05, -0.02, 1.0 + 0.2 * 0.05 + 0.1 * 0.02);
+    assert!(pl.signed_distance(&on).abs() < 2e-4);
+    let line: Vec<Point3<f32>> = (0..50).map(|i| Point3::new(i as f32, 2.0, 0.0)).collect();
+    assert!(fit_plane_least_squares(&line).is_none());
+    assert!(fit_plane_least_squares(&line[..2]).is_none());
+    assert!(fit_plane_least_squares(&[]).is_none());
+    let bad = [
+        Point3::origin(),
+        Point3::new(1.0, 0.0, 0.0),
+        Point3::new(0.0, f32::NAN, 0.0),
+    ];
+    assert!(fit_plane_least_squares(&bad).is_none());
 }
 
 #[test]
