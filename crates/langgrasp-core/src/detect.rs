@@ -62,9 +62,18 @@ pub trait GraspDetector: Send + Sync {
     fn name(&self) -> &str;
     /// Detects grasps on `localization`'s target for `intent`.
     fn detect(&self, localization: &Localization, intent: &GraspIntent) -> Result<Vec<Grasp>>;
+    /// Why [`GraspDetector::detect`] finds nothing for these inputs, in a
+    /// sentence for the user (what was tried, what stopped it), when the
+    /// detector can tell; called only after an empty detection, so it may
+    /// run the detection again. The default says nothing.
+    fn explain_empty(&self, localization: &Localization, intent: &GraspIntent) -> Option<String> {
+        let _ = (localization, intent);
+        None
+    }
 }
 
 crate::forward_impls!(GraspDetector {
     fn name(&self) -> &str;
     fn detect(&self, localization: &Localization, intent: &GraspIntent) -> Result<Vec<Grasp>>;
+    fn explain_empty(&self, localization: &Localization, intent: &GraspIntent) -> Option<String>;
 });

@@ -667,15 +667,11 @@ impl LangGrasp {
             count: grasps.len(),
         });
         if grasps.is_empty() {
-            return Err(seen(
-                fail(
-                    Stage::Detect,
-                    Error::NoGrasp {
-                        reason: format!("no collision-free grasp on '{}'", step.target.object),
-                    },
-                ),
-                &[],
-            ));
+            let mut reason = format!("no collision-free grasp on '{}'", step.target.object);
+            if let Some(why) = self.detector.explain_empty(&det.localization, &intent) {
+                reason.push_str(&format!(" ({why})"));
+            }
+            return Err(seen(fail(Stage::Detect, Error::NoGrasp { reason }), &[]));
         }
         let target = GraspTarget {
             object: step.target.object.clone(),

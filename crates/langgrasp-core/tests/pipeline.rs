@@ -322,20 +322,29 @@ fn no_grasp_is_a_detect_failure() {
         fn detect(&self, _: &Localization, _: &GraspIntent) -> Result<Vec<Grasp>> {
             Ok(vec![])
         }
+        fn explain_empty(&self, loc: &Localization, _: &GraspIntent) -> Option<String> {
+            Some(format!("{} points, all too wide", loc.region.len()))
+        }
     }
     let arm = Arc::new(RecordingArm::default());
+    // (boxed: the explanation is forwarded through Box and Arc)
+    let boxed: Box<dyn GraspDetector> = Box::new(Nothing);
     let lg = LangGrasp::builder()
         .parser(ReplayParser::plan(hammer_handover()))
         .segmenter(ok_seg())
         .localizer(MaskPixels)
-        .detector(Nothing)
+        .detector(boxed)
         .arm(arm.clone())
         .build()
         .unwrap();
     let report = lg.execute(&hammer_handover(), &scene(), &frame()).unwrap();
     let (_, f) = report.first_failure().unwrap();
     assert_eq!(f.stage, Stage::Detect);
-    assert!(matches!(f.error, Error::NoGrasp { .. }));
+    let Error::NoGrasp { reason } = &f.error else {
+        panic!("{:?}", f.error);
+    };
+    // the detector's explanation rides along in the message
+    assert!(reason.contains("points, all too wide"), "{reason}");
     assert!(f.detection.is_some() && f.grasps.is_empty());
     assert!(arm.commands().is_empty());
 }

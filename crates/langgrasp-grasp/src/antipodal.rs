@@ -170,6 +170,7 @@ use crate::error::GraspError;
 use crate::freespace::{FreeSpace, estimate_pitch, finger_occlusion, occluded_share};
 use crate::near::NearGrid;
 use crate::post::{Finish, finish};
+use crate::report::{DetectionReport, Rejection, Tally};
 use crate::select::TaskConfig;
 use crate::support::Support;
 use kiddo::SquaredEuclidean;
@@ -584,14 +585,36 @@ impl AntipodalGraspDetector {
         loc: &Localization,
         intent: &GraspIntent,
     ) -> Result<Vec<Grasp>, GraspError> {
+        self.detect_with_report(loc, intent).map(|(g, _)| g)
+    }
+
+    /// Detection, with a [`DetectionReport`] of what it tried and why each
+    /// orientation it gave up was given up (the same grasps as
+    /// [`AntipodalGraspDetector::detect_grasps`]).
+    ///
+    /// # Errors
+    /// As [`AntipodalGraspDetector::detect_grasps`].
+    pub fn detect_with_report(
+        &self,
+        loc: &Localization,
+        intent: &GraspIntent,
+    ) -> Result<(Vec<Grasp>, DetectionReport), GraspError> {
         let cfg = &self.config;
         let intent = crate::select::checked_intent(intent)?;
         let is_target = crate::select::target_mask(loc)?;
         let prep = Prepared::new(cfg, loc, &is_target, &intent)?;
-        let Some(prep) = prep else {
-            return Ok(Vec::new());
+        let mut report = DetectionReport {
+            seen_target_points: is_target.iter().filter(|t| **t).count(),
+            ..DetectionReport::default()
         };
-        let mut cands = prep.candidates(cfg, &intent);
+        let Some(prep) = prep else {
+            return Ok((Vec::new(), report));
+        };
+        report.target_points = prep.n_target;
+        let (mut cands, tally, samples) = prep.candidates(cfg, &intent);
+        report.samples = samples;
+        report.set_rejections(&tally);
+        report.candidates = cands.len();
         // best first; ties keep the deterministic generation order
         cands.sort_by(|a, b| b.quality.total_cmp(&a.quality));
         if let Some(fs) = &prep.free {
@@ -636,7 +659,12 @@ impl AntipodalGraspDetector {
             support: prep.support,
             bounds: Some(prep.reach_bounds(cfg)),
         };
-        Ok(finish(cands, &fin, &checker, loc, &intent))
+        let (grasps, stats) = finish(cands, &fin, &checker, loc, &intent);
+        report.duplicates = stats.duplicates;
+        report.collisions = stats.collisions;
+        report.unexamined = stats.unexamined;
+        report.returned = grasps.len();
+        Ok((grasps, report))
     }
 }
 
@@ -651,6 +679,11 @@ impl GraspDetector for AntipodalGraspDetector {
     ) -> langgrasp_core::Result<Vec<Grasp>> {
         self.detect_grasps(localization, intent)
             .map_err(Error::from)
+    }
+    fn explain_empty(&self, localization: &Localization, intent: &GraspIntent) -> Option<String> {
+        self.detect_with_report(localization, intent)
+            .ok()
+            .map(|(_, r)| r.to_string())
     }
 }
 
@@ -862,7 +895,13 @@ impl Prepared {
         widened(&self.work[..self.n_target], reach)
     }
 
-    fn candidates(&self, cfg: &AntipodalConfig, intent: &GraspIntent) -> Vec<Candidate> {
+    /// The scored candidates, the per-reason counts of the orientations
+    /// given up, and the number of samples.
+    fn candidates(
+        &self,
+        cfg: &AntipodalConfig,
+        intent: &GraspIntent,
+    ) -> (Vec<Candidate>, Tally, usize) {
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let picks: Vec<usize> = if cfg.samples >= self.n_target {
             (0..self.n_target).collect()
@@ -892,14 +931,23 @@ impl Prepared {
                 })
                 .collect(),
         };
-        picks
+        let per_sample: Vec<(Vec<Candidate>, Tally)> = picks
             .par_iter()
-            .map(|&i| self.at_sample(&ctx, i))
-            .flatten_iter()
-            .collect()
+            .map(|&i| {
+                let mut t = Tally::default();
+                (self.at_sample(&ctx, i, &mut t), t)
+            })
+            .collect();
+        let mut tally = Tally::default();
+        let mut out = Vec::with_capacity(per_sample.iter().map(|(c, _)| c.len()).sum());
+        for (c, t) in per_sample {
+            out.extend(c);
+            tally.add(&t);
+        }
+        (out, tally, picks.len())
     }
 
-    fn at_sample(&self, s: &SampleCtx<'_>, i: usize) -> Vec<Candidate> {
+    fn at_sample(&self, s: &SampleCtx<'_>, i: usize, tally: &mut Tally) -> Vec<Candidate> {
         let cfg = s.cfg;
         if self.on_support[i] {
             return Vec::new();
@@ -1047,6 +1095,9 @@ impl Prepared {
         } else {
             Vec::new()
         };
+        // (counted locally, added to the tally once)
+        let mut local = Tally::default();
+        let mut tried = 0usize;
         for (x, z0, zs, roll) in families {
             // coordinates along the closing axis and the family's base frame
             // (y0, z0); an approach z = c·z0 − s·y0 then has
@@ -1083,9 +1134,11 @@ impl Prepared {
                 }
             }
             let filtered = &filtered[..kept];
+            tried += zs.len();
             for z in zs {
                 // reachability gates
                 if z.dot(&s.intent.up) > up_lim || z.dot(&ray) < cam_lim {
+                    local.reject(Rejection::Unreachable);
                     continue;
                 }
                 let (c, sn) = (z.dot(&z0), -z.dot(&y0));
@@ -1101,16 +1154,21 @@ impl Prepared {
                     };
                     kept += usize::from((yy.abs() <= s.reach_y) & (zz < z_far));
                 }
-                if let Some(mut c) = self.place(cfg, s, &slab[..kept], p, x, z, ray) {
-                    // a tilted hand on a thin wall (see the module docs)
-                    if z.dot(&z0) < TILT_BASE_COS && c.grasp.width_m <= cfg.thin_tilt_width_m {
-                        c.quality -= cfg.thin_tilt_penalty;
-                        c.grasp.score = c.quality;
+                match self.place(cfg, s, &slab[..kept], p, x, z, ray) {
+                    Ok(mut c) => {
+                        // a tilted hand on a thin wall (see the module docs)
+                        if z.dot(&z0) < TILT_BASE_COS && c.grasp.width_m <= cfg.thin_tilt_width_m {
+                            c.quality -= cfg.thin_tilt_penalty;
+                            c.grasp.score = c.quality;
+                        }
+                        out.push(c);
                     }
-                    out.push(c);
+                    Err(r) => local.reject(r),
                 }
             }
         }
+        local.orientations = tried;
+        tally.add(&local);
         out
     }
 
@@ -1125,7 +1183,7 @@ impl Prepared {
         x: Vector3<f32>,
         z: Vector3<f32>,
         ray: Vector3<f32>,
-    ) -> Option<Candidate> {
+    ) -> Result<Candidate, Rejection> {
         let g = &cfg.gripper;
         let m = cfg.clearance_m;
         let (t, l) = (g.finger_thickness_m, g.finger_length_m);
@@ -1179,7 +1237,7 @@ impl Prepared {
             // (the depth is checked once the hand has narrowed: a narrower
             // hand reaches deeper next to a support)
             if !b.is_finite() {
-                return None;
+                return Err(Rejection::Blocked);
             }
             // a part asked for, and the rest of the object goes on between
             // the fingers beyond the part's deepest seen point: the pads
@@ -1251,7 +1309,7 @@ impl Prepared {
                 }
             }
             if !lo.is_finite() {
-                return None;
+                return Err(Rejection::Empty);
             }
             if iter == 2 {
                 break;
@@ -1259,7 +1317,7 @@ impl Prepared {
             // open by width_margin_m beyond the content on each side, as far
             // as the gripper opens (the clearance is kept either way)
             if hi - lo + 2.0 * m + 2e-4 > g.max_opening_m {
-                return None;
+                return Err(Rejection::TooWide);
             }
             let nw = (hi - lo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
             c = (lo + hi) * 0.5;
@@ -1298,13 +1356,17 @@ impl Prepared {
         // content reaching a finger goes on past it: that finger would
         // close on nothing or run into the item (a pinch across an edge)
         let slack = m + EDGE_SLACK_M;
-        if cnt < cfg.min_points
-            || !plo.is_finite()
-            || (tcnt as f32) < cfg.min_target_fraction * cnt as f32
-            || lo < c - half + slack
-            || hi > c + half - slack
-        {
-            return None;
+        if cnt < cfg.min_points {
+            return Err(Rejection::TooFewPoints);
+        }
+        if !plo.is_finite() {
+            return Err(Rejection::Empty);
+        }
+        if (tcnt as f32) < cfg.min_target_fraction * cnt as f32 {
+            return Err(Rejection::OffTarget);
+        }
+        if lo < c - half + slack || hi > c + half - slack {
+            return Err(Rejection::EdgePinch);
         }
         let tip = b + l;
         let depth = tip - zmin;
@@ -1316,7 +1378,7 @@ impl Prepared {
             cfg.min_depth_m
         };
         if depth < need {
-            return None;
+            return Err(Rejection::TooShallow);
         }
         if let Some(sp) = &self.support
             && zn >= -1e-3
@@ -1327,7 +1389,7 @@ impl Prepared {
             let z_back = b - g.palm_depth_m - cfg.approach_sweep_m;
             let low = hp + min_x - fw * yn.abs() + (z_back * zn).min((b + l) * zn);
             if low < sp.clearance_m {
-                return None;
+                return Err(Rejection::TouchesSupport);
             }
         }
         // contact patches, the way a closing pad meets the surface: at each
@@ -1362,11 +1424,14 @@ impl Prepared {
         }
         // both jaws on the target part, neither behind the visible surface
         // (every normal facing the other jaw: that finger would be inside)
-        if jaws.iter().any(|j| {
-            (j.target as f32) < cfg.min_target_fraction * j.n as f32
-                || j.best_out < -cfg.max_inner_cos
-        }) {
-            return None;
+        if jaws
+            .iter()
+            .any(|j| (j.target as f32) < cfg.min_target_fraction * j.n as f32)
+        {
+            return Err(Rejection::OffTarget);
+        }
+        if jaws.iter().any(|j| j.best_out < -cfg.max_inner_cos) {
+            return Err(Rejection::NoContact);
         }
         // a round item goes on past what the camera saw where a jaw's best
         // normal is still turned away from the jaw by θ: on a section of
@@ -1387,7 +1452,7 @@ impl Prepared {
         let hidden = |j: &JawPatch| r_est * (1.0 - cos_of(j));
         let (lo_h, hi_h) = (plo - hidden(&jaws[0]), phi + hidden(&jaws[1]));
         if hi_h - lo_h + 2.0 * m > g.max_opening_m {
-            return None;
+            return Err(Rejection::TooWide);
         }
         let w_h = (hi_h - lo_h + 2.0 * cfg.width_margin_m)
             .min(g.max_opening_m)
@@ -1400,7 +1465,7 @@ impl Prepared {
                 dx <= half_h + t + m && (q.z - m < b || (dx >= half_h - m && q.z - l - m < b))
             });
             if blocked {
-                return None;
+                return Err(Rejection::HiddenSideBlocked);
             }
             if let Some(sp) = &self.support
                 && zn < -1e-3
@@ -1409,7 +1474,7 @@ impl Prepared {
                 let min_x = ((c_h - half_x) * xn).min((c_h + half_x) * xn);
                 let b_max = (hp + min_x - fw * yn.abs() - sp.clearance_m) / -zn - l;
                 if b_max < b {
-                    return None;
+                    return Err(Rejection::TouchesSupport);
                 }
             }
             c = c_h;
@@ -1469,7 +1534,7 @@ impl Prepared {
             .iter()
             .any(|j| !j.observed() && j.n_side < 2 && deep(j))
         {
-            return None;
+            return Err(Rejection::NoContact);
         }
         let credit = |j: &JawPatch| {
             cfg.unseen_credit
@@ -1486,7 +1551,7 @@ impl Prepared {
             (true, true) => 0.5 * (ql + qr),
         };
         if antipodal < cfg.min_antipodal {
-            return None;
+            return Err(Rejection::WouldSlip);
         }
         let centring = (1.0 - ((xsum / cnt as f32) - c).abs() / half.max(1e-6)).clamp(0.0, 1.0);
         let support = 0.5 * (cnt as f32 / (3.0 * cfg.min_points as f32)).min(1.0)
@@ -1496,13 +1561,14 @@ impl Prepared {
             gs * (1.0 - z.dot(&s.intent.up)) * 0.5 + (1.0 - gs) * (1.0 + z.dot(&ray)) * 0.5;
         let wts = cfg.weights;
         let center = p + x * c + z * zmin;
-        let mut grasp = Grasp::from_axes(center, z, x, w, depth, g.finger_width_m).ok()?;
+        let mut grasp = Grasp::from_axes(center, z, x, w, depth, g.finger_width_m)
+            .map_err(|_| Rejection::Degenerate)?;
         // a finger mostly behind what the camera saw is in the item, or in
         // whatever the item hides
         if let Some(fs) = &self.free
             && finger_occlusion(fs, &grasp, g, cfg.occluder_depth_m) > cfg.max_finger_occluded
         {
-            return None;
+            return Err(Rejection::FingerOccluded);
         }
         // the visibility term is 1 here (an upper bound); the best
         // candidates get theirs once all are ranked (`detect_grasps`)
@@ -1514,7 +1580,7 @@ impl Prepared {
             + wts.visibility * visibility)
             / (wts.antipodal + wts.centring + wts.support + wts.approach + wts.visibility);
         grasp.score = quality;
-        Some(Candidate { grasp, quality })
+        Ok(Candidate { grasp, quality })
     }
 }
 

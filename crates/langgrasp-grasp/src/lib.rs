@@ -6,7 +6,8 @@
 //! - [`AntipodalGraspDetector`] (the default [`langgrasp_core::GraspDetector`]):
 //!   geometric antipodal sampling on the region cloud, full swept-gripper
 //!   collision checks against the context with uniform grids, scoring, NMS and
-//!   task-aware selection ([`select`]);
+//!   task-aware selection ([`select`]); [`AntipodalGraspDetector::detect_with_report`]
+//!   also says what it tried and why it gave up what it did ([`report`]);
 //! - `OnnxGraspDetector` (cargo feature `onnx`): a generic adapter for an
 //!   exported grasp network with GraspNet-format outputs, post-processed by
 //!   the same collision filter and NMS;
@@ -24,6 +25,7 @@ pub mod npy;
 #[cfg(feature = "onnx")]
 pub mod onnx;
 mod post;
+pub mod report;
 pub mod select;
 mod support;
 
@@ -36,6 +38,7 @@ pub use npy::{
 };
 #[cfg(feature = "onnx")]
 pub use onnx::{OnnxConfig, OnnxGraspDetector};
+pub use report::{DetectionReport, Rejection};
 pub use select::{TaskConfig, task_term};
 
 /// A deterministic draw uniform in `[0, 1)` for tests (a 32-bit LCG seeded

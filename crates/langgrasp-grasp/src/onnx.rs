@@ -503,7 +503,7 @@ impl OnnxGraspDetector {
             support: None,
             bounds: None,
         };
-        Ok(finish(cands, &fin, &checker, loc, &intent))
+        Ok(finish(cands, &fin, &checker, loc, &intent).0)
     }
 
     /// Whether enough region points between the fingers are target points.

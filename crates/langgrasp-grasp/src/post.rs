@@ -26,6 +26,17 @@ pub(crate) struct Finish<'a> {
     pub bounds: Option<(Vector3<f32>, Vector3<f32>)>,
 }
 
+/// What [`finish`] did with the candidates it was given.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) struct FinishStats {
+    /// Dropped as duplicates of a kept grasp.
+    pub duplicates: usize,
+    /// Dropped for a collision (support, downsampled or full clouds).
+    pub collisions: usize,
+    /// Not examined: `max_grasps` were kept first.
+    pub unexamined: usize,
+}
+
 /// Ranks `cands` (sorted best quality first) for the intent, then walks
 /// them in rank order keeping each grasp that duplicates no kept grasp and
 /// collides neither with `checker` (the downsampled obstacles, with its
@@ -36,7 +47,7 @@ pub(crate) fn finish(
     checker: &CollisionChecker,
     loc: &Localization,
     intent: &GraspIntent,
-) -> Vec<Grasp> {
+) -> (Vec<Grasp>, FinishStats) {
     let ranked = task_rank(cands, intent, f.task);
     let off_support = |pts: &'_ [Point3<f32>]| -> Vec<Point3<f32>> {
         match &f.support {
@@ -67,14 +78,18 @@ pub(crate) fn finish(
         part: intent.part.clone(),
     };
     let mut kept: Vec<Grasp> = Vec::new();
-    for mut g in ranked {
+    let mut stats = FinishStats::default();
+    let total = ranked.len();
+    for (seen, mut g) in ranked.into_iter().enumerate() {
         if kept.len() >= f.max_grasps {
+            stats.unexamined = total - seen;
             break;
         }
         if kept
             .iter()
             .any(|k| is_duplicate(k, &g, f.nms_distance_m, f.nms_angle_rad))
         {
+            stats.duplicates += 1;
             continue;
         }
         if f.support
@@ -83,10 +98,11 @@ pub(crate) fn finish(
             || exact(&g, &ctx_grid)
             || region_grid.as_ref().is_some_and(|r| exact(&g, r))
         {
+            stats.collisions += 1;
             continue;
         }
         g.target = Some(target.clone());
         kept.push(g);
     }
-    kept
+    (kept, stats)
 }

@@ -847,3 +847,79 @@ fn a_curved_rod_is_pinched_across_where_it_is() {
         "closing along the rod: {g:?}"
     );
 }
+
+/// The report accounts for every orientation and every candidate, names
+/// the reasons that apply: a 12 cm ball is wider than the 8.5 cm opening
+/// every way, so nothing is returned and `TooWide` is what stopped the
+/// hand; the same detection without a report gives the same grasps.
+#[test]
+fn the_report_says_why_nothing_was_found() {
+    let ball = sphere_surface(Point3::new(0.0, 0.0, 0.06), 0.06, 0.004);
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
+    let ctx = merge(&[&ball, &table]);
+    let loc = Localization {
+        region: ball.clone(),
+        context: Some(ctx),
+        target: Some((0..ball.len() as u32).collect()),
+    };
+    let det = detector();
+    let (grasps, report) = det.detect_with_report(&loc, &intent("box")).unwrap();
+    assert!(grasps.is_empty(), "{grasps:?}");
+    assert_eq!(report.returned, 0);
+    assert!(report.samples > 0 && report.target_points > 0, "{report}");
+    let rejected: usize = report.rejected.iter().map(|(_, n)| n).sum();
+    assert_eq!(
+        report.orientations,
+        report.candidates + rejected,
+        "{report}"
+    );
+    let most = report.rejected.iter().max_by_key(|(_, n)| *n).unwrap();
+    assert_eq!(most.0, langgrasp_grasp::Rejection::TooWide, "{report}");
+    assert!(
+        report.to_string().contains("wider than the opening"),
+        "{report}"
+    );
+    // the pipeline's "no grasp" message carries the same sentence
+    let why = det.explain_empty(&loc, &intent("box")).unwrap();
+    assert_eq!(why, report.to_string());
+
+    // a box that fits: candidates, and each is accounted for
+    let small = box_surface(
+        Point3::new(0.0, 0.0, 0.05),
+        [Vector3::x(), Vector3::y(), Vector3::z()],
+        [0.02, 0.06, 0.05],
+        0.003,
+    );
+    let ctx = merge(&[&small, &table]);
+    let loc = Localization {
+        region: small.clone(),
+        context: Some(ctx),
+        target: Some((0..small.len() as u32).collect()),
+    };
+    let (grasps, report) = det.detect_with_report(&loc, &intent("box")).unwrap();
+    assert!(!grasps.is_empty());
+    assert_eq!(report.returned, grasps.len());
+    assert_eq!(
+        report.candidates,
+        report.duplicates + report.collisions + report.unexamined + report.returned,
+        "{report}"
+    );
+    let rejected: usize = report.rejected.iter().map(|(_, n)| n).sum();
+    assert_eq!(report.orientations, report.candidates + rejected);
+    assert_eq!(det.detect(&loc, &intent("box")).unwrap(), grasps);
+
+    // too few target points: nothing tried
+    let few = PointCloud::from_points(small.points[..3].to_vec());
+    let (grasps, report) = det
+        .detect_with_report(&Localization::from_region(few), &intent("box"))
+        .unwrap();
+    assert!(grasps.is_empty());
+    assert_eq!(
+        report,
+        langgrasp_grasp::DetectionReport {
+            seen_target_points: 3,
+            ..Default::default()
+        }
+    );
+    assert!(report.to_string().contains("too few"), "{report}");
+}
