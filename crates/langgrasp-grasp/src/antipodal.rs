@@ -14,8 +14,9 @@
 //!    fixed-radius neighbourhoods (the `near` module). With
 //!    `support_plane`, the support under the target (table top, shelf
 //!    board) is fitted with RANSAC on the up-facing non-target points (and
-//!    the context) and refitted by trimmed least squares; its points (height below a noise band, in a
-//!    neighbourhood whose median height is below half the band, so a thin
+//!    the context) and refitted by trimmed least squares; its points
+//!    (height below a noise band, in a neighbourhood whose median height
+//!    is below half the band, so a thin
 //!    part lying on it stays an obstacle) are dropped and the plane is an
 //!    exact obstacle instead: every gripper box stays `support_clearance_m`
 //!    above it, so a top-down hand on a low item stops with its
@@ -947,6 +948,8 @@ impl Prepared {
         (out, tally, picks.len())
     }
 
+    /// The candidates at sample `i`; what became of every orientation tried
+    /// there is added to `tally`.
     fn at_sample(&self, s: &SampleCtx<'_>, i: usize, tally: &mut Tally) -> Vec<Candidate> {
         let cfg = s.cfg;
         if self.on_support[i] {
@@ -1095,7 +1098,9 @@ impl Prepared {
         } else {
             Vec::new()
         };
-        // (counted locally, added to the tally once)
+        // (counted in locals, added to `tally` once: updating it through the
+        // reference inside the loop cost about 3 % of a detection, returning
+        // the counts with the candidates by value about 8 %)
         let mut local = Tally::default();
         let mut tried = 0usize;
         for (x, z0, zs, roll) in families {

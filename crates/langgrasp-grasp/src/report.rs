@@ -52,8 +52,9 @@ pub enum Rejection {
     /// No palm position in front of the sample is free (step 4).
     Blocked,
     /// Nothing between the fingers, even with the hand pre-shaped to the
-    /// target under the pads (step 4): a neighbour or the support stops
-    /// the hand before it reaches the item.
+    /// target under the pads, or nothing under the pads themselves (steps
+    /// 4, 5): a neighbour or the support stops the hand before it reaches
+    /// the item.
     Empty,
     /// What lies between the fingers is wider than the opening, or the
     /// hidden side of a round item would make it so (steps 4, 5).
@@ -231,5 +232,47 @@ impl fmt::Display for DetectionReport {
             write!(f, ", {} not examined", self.unexamined)?;
         }
         write!(f, "; {} returned", self.returned)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Tally` indexes its counts by the discriminant: `ALL` lists every
+    /// reason once, in declaration order, each with its own words.
+    #[test]
+    fn every_reason_has_its_slot_and_words() {
+        let mut words = std::collections::HashSet::new();
+        for (i, r) in Rejection::ALL.iter().enumerate() {
+            assert_eq!(*r as usize, i, "{r:?}");
+            assert!(words.insert(r.describe()), "{r:?} shares its words");
+        }
+        let mut t = Tally {
+            orientations: 3,
+            ..Tally::default()
+        };
+        t.reject(Rejection::WouldSlip);
+        t.reject(Rejection::WouldSlip);
+        t.reject(Rejection::Unreachable);
+        let mut sum = Tally::default();
+        sum.add(&t);
+        sum.add(&t);
+        let mut r = DetectionReport {
+            samples: 1,
+            ..DetectionReport::default()
+        };
+        r.set_rejections(&sum);
+        assert_eq!(r.orientations, 6);
+        assert_eq!(
+            r.rejected,
+            vec![(Rejection::Unreachable, 2), (Rejection::WouldSlip, 4)]
+        );
+        assert_eq!(r.count(Rejection::WouldSlip), 4);
+        assert_eq!(r.count(Rejection::Blocked), 0);
+        // most frequent first in the sentence
+        let text = r.to_string();
+        let (a, b) = (text.find("friction").unwrap(), text.find("below").unwrap());
+        assert!(a < b, "{text}");
     }
 }
