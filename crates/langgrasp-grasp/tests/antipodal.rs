@@ -585,13 +585,8 @@ fn a_thin_item_beside_a_neighbour_is_grasped_from_above() {
         0.003,
     );
     let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.003);
-    let region = pen.clone();
     let ctx = merge(&[&pen, &neighbour, &table]);
-    let loc = Localization {
-        region,
-        context: Some(ctx.clone()),
-        target: Some((0..pen.len() as u32).collect()),
-    };
+    let loc = whole_target(&pen, &ctx);
     let grasps = detector().detect(&loc, &intent("pen")).unwrap();
     assert!(!grasps.is_empty(), "no grasp on the pen");
     assert_collision_free(&grasps, &ctx);
@@ -625,11 +620,7 @@ fn a_pen_pointing_at_a_low_camera_is_grasped_across() {
     let pen = PointCloud::from_points(pts);
     let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.003);
     let ctx = merge(&[&pen, &table]);
-    let loc = Localization {
-        region: pen.clone(),
-        context: Some(ctx.clone()),
-        target: Some((0..pen.len() as u32).collect()),
-    };
+    let loc = whole_target(&pen, &ctx);
     let mut it = intent("pen");
     it.camera_position = cam;
     let grasps = detector().detect(&loc, &it).unwrap();
@@ -817,11 +808,7 @@ fn a_curved_rod_is_pinched_across_where_it_is() {
         0.003,
     );
     let ctx = merge(&[&c_rod, &table, &block]);
-    let loc = Localization {
-        region: c_rod.clone(),
-        context: Some(ctx.clone()),
-        target: Some((0..c_rod.len() as u32).collect()),
-    };
+    let loc = whole_target(&c_rod, &ctx);
     let mut it = intent("rod");
     it.camera_position = cam;
     let grasps = detector().detect(&loc, &it).unwrap();
@@ -857,11 +844,7 @@ fn the_report_says_why_nothing_was_found() {
     let ball = sphere_surface(Point3::new(0.0, 0.0, 0.06), 0.06, 0.004);
     let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
     let ctx = merge(&[&ball, &table]);
-    let loc = Localization {
-        region: ball.clone(),
-        context: Some(ctx),
-        target: Some((0..ball.len() as u32).collect()),
-    };
+    let loc = whole_target(&ball, &ctx);
     let det = detector();
     let (grasps, report) = det.detect_with_report(&loc, &intent("box")).unwrap();
     assert!(grasps.is_empty(), "{grasps:?}");
@@ -891,11 +874,7 @@ fn the_report_says_why_nothing_was_found() {
         0.003,
     );
     let ctx = merge(&[&small, &table]);
-    let loc = Localization {
-        region: small.clone(),
-        context: Some(ctx),
-        target: Some((0..small.len() as u32).collect()),
-    };
+    let loc = whole_target(&small, &ctx);
     let (grasps, report) = det.detect_with_report(&loc, &intent("box")).unwrap();
     assert!(!grasps.is_empty());
     assert_eq!(report.returned, grasps.len());

@@ -183,7 +183,7 @@ pub fn fit_plane_ransac(cloud: &PointCloud, params: &RansacParams) -> Result<Pla
     let inliers: Vec<usize> = (0..n)
         .filter(|&i| plane.signed_distance(&pts[i]).abs() <= t)
         .collect();
-    let refined = refine(pts, &inliers).unwrap_or(plane);
+    let refined = refine(inliers.iter().map(|&i| &pts[i])).unwrap_or(plane);
     let refined_inliers: Vec<usize> = (0..n)
         .filter(|&i| refined.signed_distance(&pts[i]).abs() <= t)
         .collect();
@@ -212,23 +212,24 @@ pub fn fit_plane_ransac(cloud: &PointCloud, params: &RansacParams) -> Result<Pla
 /// assert!(plane.signed_distance(&Point3::new(7.0, -3.0, 2.0)).abs() < 1e-5);
 /// ```
 pub fn fit_plane_least_squares(points: &[Point3<f32>]) -> Option<Plane> {
-    let idx: Vec<usize> = (0..points.len()).collect();
-    refine(points, &idx)
+    refine(points.iter())
 }
 
-/// Least-squares plane through points (PCA), `None` when degenerate.
-fn refine(pts: &[Point3<f32>], idx: &[usize]) -> Option<Plane> {
-    if idx.len() < 3 {
+/// Least-squares plane through points (PCA, two passes over `pts`), `None`
+/// when degenerate.
+fn refine<'a>(pts: impl Iterator<Item = &'a Point3<f32>> + Clone) -> Option<Plane> {
+    let (mut mean, mut n) = (Vector3::<f64>::zeros(), 0usize);
+    for p in pts.clone() {
+        mean += p.coords.cast::<f64>();
+        n += 1;
+    }
+    if n < 3 {
         return None;
     }
-    let mut mean = Vector3::<f64>::zeros();
-    for &i in idx {
-        mean += pts[i].coords.cast::<f64>();
-    }
-    mean /= idx.len() as f64;
+    mean /= n as f64;
     let mut cov = Matrix3::<f64>::zeros();
-    for &i in idx {
-        let d = pts[i].coords.cast::<f64>() - mean;
+    for p in pts {
+        let d = p.coords.cast::<f64>() - mean;
         cov += d * d.transpose();
     }
     let eig = SymmetricEigen::new(cov);
@@ -239,7 +240,7 @@ fn refine(pts: &[Point3<f32>], idx: &[usize]) -> Option<Plane> {
         .min_by(|a, b| a.1.total_cmp(b.1))?;
     // collinear (or coincident) points span no plane: the two smaller
     // eigenvalues both vanish next to the largest
-    let mut ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
+    let mut ev = [eig.eigenvalues[0], eig.eigenvalues[1], eig.eigenvalues[2]];
     ev.sort_by(f64::total_cmp);
     if ev[1].partial_cmp(&(1e-10 * ev[2])) != Some(std::cmp::Ordering::Greater) {
         return None;

@@ -4,7 +4,7 @@
 //! kept where they face the camera (the visible side of convex shapes).
 #![allow(dead_code)]
 
-use langgrasp_core::{Grasp, GraspIntent, GraspPurpose, Gripper, PointCloud};
+use langgrasp_core::{Grasp, GraspIntent, GraspPurpose, Gripper, Localization, PointCloud};
 use nalgebra::{Point3, Vector3};
 
 /// The camera: 45° above the table, in front of it (toward −y).
@@ -151,6 +151,15 @@ pub fn plane_x(x: f32, y: (f32, f32), z: (f32, f32), step: f32) -> PointCloud {
         yi += step;
     }
     PointCloud::from_points(pts)
+}
+
+/// A localization whose region is all target, seen within `context`.
+pub fn whole_target(target: &PointCloud, context: &PointCloud) -> Localization {
+    Localization {
+        region: target.clone(),
+        context: Some(context.clone()),
+        target: Some((0..target.len() as u32).collect()),
+    }
 }
 
 pub fn merge(clouds: &[&PointCloud]) -> PointCloud {
