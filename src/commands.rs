@@ -9,8 +9,8 @@ use langgrasp::config::{Config, Strategy};
 use langgrasp::core::pipeline::{ExecutionReport, StepOutcome};
 use langgrasp::core::reference::RecordingArm;
 use langgrasp::core::{
-    CameraInfo, Dialogue, Grasp, IntentParser, LangGrasp, Mask, PartSegmenter, PipelineEvent, Plan,
-    RgbdFrame, SceneContext, catalog,
+    Action, CameraInfo, Dialogue, Grasp, IntentParser, LangGrasp, Mask, PartSegmenter,
+    PipelineEvent, Plan, RgbdFrame, SceneContext, catalog,
 };
 use langgrasp::llm::chat::{ChatConfig, ChatIntentParser};
 use langgrasp::llm::commonsense::CommonsenseParser;
@@ -209,20 +209,38 @@ fn write_pictures(
     };
     let element = StructuringElement::new(shape, config.localizer.kernel_size_px)?;
     let mut written = Vec::new();
+    // the hand as it last closed, drawn again where a place or handover
+    // releases the item
+    let mut held: Option<Grasp> = None;
     for s in &report.steps {
+        if let Some(g) = s.result().and_then(|r| r.grasp.as_ref()) {
+            held = Some(g.clone());
+        }
         // a failed step that had looked is drawn too, with the grasps it
         // ranked (the ones the arm could not hold among them)
-        let (det, grasps, tag) = match (s.result(), s.failure()) {
+        let (det, ranked, arm_pose, tag) = match (s.result(), s.failure()) {
             (Some(r), _) => match &r.detection {
-                Some(d) => (d, &r.alternatives, ""),
+                Some(d) => (d, &r.alternatives, r.arm_pose, ""),
                 None => continue,
             },
             (None, Some(f)) => match &f.detection {
-                Some(d) => (&**d, &f.grasps, "_failed"),
+                Some(d) => (&**d, &f.grasps, f.arm_pose.as_deref().copied(), "_failed"),
                 None => continue,
             },
             _ => continue,
         };
+        let release = matches!(s.step.action, Action::Place | Action::Handover);
+        let mut grasps = ranked.clone();
+        if let (true, Some(pose), Some(h)) = (release, arm_pose, &held) {
+            grasps.insert(
+                0,
+                Grasp {
+                    pose: det.frame.camera_to_world.inverse() * pose,
+                    ..h.clone()
+                },
+            );
+        }
+        let grasps = &grasps;
         let stem = format!(
             "step{}_{}_{}{tag}",
             s.step.step,
@@ -407,7 +425,7 @@ pub(crate) fn run(config: &Config, a: RunArgs) -> CliResult {
     pc.top_k = a.top_k.max(1);
     let lg = LangGrasp::builder()
         .parser(load_parser(a.llm.as_deref())?)
-        .segmenter(segmenter)
+        .segmenter(config.segmenter.wrap(segmenter)?)
         .localizer(config.localizer.build()?)
         .detector(config.detector.build(config.gripper)?)
         .gripper(config.gripper)

@@ -23,12 +23,13 @@
 //! ```
 
 use langgrasp_core::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use langgrasp_core::{Error, Gripper, Localizer, PipelineConfig, Result};
+use langgrasp_core::{Error, Gripper, Localizer, PartSegmenter, PipelineConfig, Result};
 use langgrasp_grasp::{AntipodalConfig, AntipodalGraspDetector, TaskConfig};
 use langgrasp_pcl::{
     BoxLocalizer, DepthRange, ExpansionLocalizer, GlobalLocalizer, KernelShape, MaskLocalizer,
     SceneContextLocalizer, StructuringElement,
 };
+use langgrasp_seg::{ExclusionConfig, PartByExclusion};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -38,6 +39,8 @@ use std::path::Path;
 pub struct Config {
     /// The gripper geometry (used by the detector, the simulator and the pictures).
     pub gripper: Gripper,
+    /// 2-D segmentation, whatever the segmenter.
+    pub segmenter: SegmenterConfig,
     /// Point cloud localization.
     pub localizer: LocalizerConfig,
     /// The antipodal grasp detector.
@@ -50,6 +53,41 @@ pub struct Config {
     pub sim: SimConfig,
     /// An OpenAI-compatible LLM endpoint (used with `--llm`).
     pub llm: Option<langgrasp_llm::chat::ChatConfig>,
+}
+
+/// What is done around any segmenter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmenterConfig {
+    /// When a part is not found, take it as the object less its other parts
+    /// (`langgrasp_seg::PartByExclusion`) before falling back to the whole
+    /// object (`pipeline.part_fallback`).
+    pub part_by_exclusion: bool,
+    /// The margin, opening and sizes of that subtraction.
+    pub exclusion: ExclusionConfig,
+}
+
+impl Default for SegmenterConfig {
+    fn default() -> Self {
+        SegmenterConfig {
+            part_by_exclusion: true,
+            exclusion: ExclusionConfig::default(),
+        }
+    }
+}
+
+impl SegmenterConfig {
+    /// `segmenter` with what this config adds around it.
+    pub fn wrap(&self, segmenter: Box<dyn PartSegmenter>) -> Result<Box<dyn PartSegmenter>> {
+        if !self.part_by_exclusion {
+            return Ok(segmenter);
+        }
+        self.exclusion.validate()?;
+        Ok(Box::new(PartByExclusion::new(
+            segmenter,
+            self.exclusion.clone(),
+        )))
+    }
 }
 
 /// Which localization strategy, with its parameters.
@@ -410,6 +448,23 @@ mod tests {
             ..LocalizerConfig::default()
         };
         assert!(even.build().is_err());
+    }
+
+    #[test]
+    fn the_segmenter_is_wrapped_unless_told_not_to() {
+        let sim = || -> Box<dyn PartSegmenter> { Box::new(langgrasp_seg::SimSegmenter::new()) };
+        let c = Config::default();
+        assert_eq!(
+            c.segmenter.wrap(sim()).unwrap().name(),
+            "part-by-exclusion(sim)"
+        );
+        let off = Config::parse("[segmenter]\npart_by_exclusion = false\n").unwrap();
+        assert_eq!(off.segmenter.wrap(sim()).unwrap().name(), "sim");
+        let margin = Config::parse("[segmenter.exclusion]\nmargin_px = 6.0\n").unwrap();
+        assert_eq!(margin.segmenter.exclusion.margin_px, 6.0);
+        assert_eq!(margin.segmenter.exclusion.min_area_px, 30);
+        let bad = Config::parse("[segmenter.exclusion]\nmin_overlap = 2.0\n").unwrap();
+        assert!(bad.segmenter.wrap(sim()).is_err());
     }
 
     #[test]

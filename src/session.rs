@@ -84,6 +84,7 @@ impl SimSession {
         } else {
             Box::new(SimSegmenter::new())
         };
+        let segmenter = config.segmenter.wrap(segmenter)?;
         let places = world.place_targets();
         let mut pipeline_config = config.pipeline.clone();
         pipeline_config.places = PlaceTargets {

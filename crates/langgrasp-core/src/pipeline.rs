@@ -199,6 +199,10 @@ pub struct StepFailure {
     pub detection: Option<Box<Detection>>,
     /// The grasps it had ranked, best first (the executed ones among them).
     pub grasps: Vec<Grasp>,
+    /// The world-frame pose sent (or about to be sent) to the arm when the
+    /// arm or the safety check refused it: the release pose of a place or
+    /// handover, for pictures of the failure (boxed: a failure stays small).
+    pub arm_pose: Option<Box<Isometry3<f32>>>,
 }
 
 impl std::fmt::Display for StepFailure {
@@ -406,6 +410,7 @@ fn fail(stage: Stage, error: Error) -> StepFailure {
         error,
         detection: None,
         grasps: Vec::new(),
+        arm_pose: None,
     }
 }
 
@@ -1131,18 +1136,25 @@ impl LangGrasp {
                 ));
             }
         };
+        // a failure from here on carries what was seen of the destination
+        // and where the item was to go
+        let seen = |f: StepFailure| StepFailure {
+            detection: detection.clone().map(Box::new),
+            arm_pose: Some(Box::new(pose)),
+            ..f
+        };
         self.config
             .workspace
             .check_command(&cmd)
             .and_then(|_| self.arm.workspace().check_command(&cmd))
-            .map_err(|v| fail(Stage::Safety, Error::Safety(v)))?;
+            .map_err(|v| seen(fail(Stage::Safety, Error::Safety(v))))?;
         self.emit(PipelineEvent::ArmCommand {
             step: step.step,
             command: cmd.name(),
         });
         let report = self.arm.execute(&cmd).map_err(|e| match e {
-            Error::Safety(_) => fail(Stage::Safety, e),
-            other => fail(Stage::Arm, other),
+            Error::Safety(_) => seen(fail(Stage::Safety, e)),
+            other => seen(fail(Stage::Arm, other)),
         })?;
         if step.action == Action::Place
             && let Some(shape) = &h.shape

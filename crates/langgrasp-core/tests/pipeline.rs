@@ -457,3 +457,66 @@ fn the_builder_names_what_is_missing() {
         .unwrap_err();
     assert!(matches!(e, Error::MissingComponent("segmenter")));
 }
+
+/// The recording arm, except that every place hits the wall.
+struct PlacesHitTheWall(RecordingArm);
+impl ArmBackend for PlacesHitTheWall {
+    fn name(&self) -> &str {
+        "places-hit-the-wall"
+    }
+    fn workspace(&self) -> Workspace {
+        self.0.workspace()
+    }
+    fn execute(&self, command: &ArmCommand) -> Result<ArmReport> {
+        if let ArmCommand::Place { .. } = command {
+            return Err(Error::ArmFailed {
+                action: "place".into(),
+                failure: ArmFailure::Collision {
+                    with: "wall".into(),
+                },
+            });
+        }
+        self.0.execute(command)
+    }
+    fn stop(&self) -> Result<()> {
+        self.0.stop()
+    }
+}
+
+#[test]
+fn a_refused_release_keeps_the_destination_and_the_pose_for_pictures() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"Put the hammer into the basket.","steps":[
+        {"step":1,"action":"grasp","target":{"object":"hammer"}},
+        {"step":2,"action":"place","target":{"object":"hammer"},"destination":{"object":"basket"}}]}"#,
+    )
+    .unwrap();
+    let lg = LangGrasp::builder()
+        .parser(ReplayParser::plan(plan.clone()))
+        .segmenter(ok_seg())
+        .localizer(MaskPixels)
+        .detector(CentroidDetector {
+            offset_m: Vector3::zeros(),
+            seen: Arc::new(Mutex::new(Vec::new())),
+        })
+        .arm(PlacesHitTheWall(RecordingArm::new(Workspace::default())))
+        .build()
+        .unwrap();
+    let report = lg.execute(&plan, &scene(), &frame()).unwrap();
+    let (step, f) = report.first_failure().unwrap();
+    assert_eq!((step.step, f.stage), (2, Stage::Arm), "{f}");
+    assert!(matches!(
+        &f.error,
+        Error::ArmFailed {
+            failure: ArmFailure::Collision { with },
+            ..
+        } if with == "wall"
+    ));
+    let det = f.detection.as_ref().expect("the basket was looked at");
+    assert_eq!(det.segment.object, "basket");
+    let pose = f
+        .arm_pose
+        .as_deref()
+        .expect("the release pose that was refused");
+    assert!(pose.translation.vector.iter().all(|v| v.is_finite()));
+}

@@ -18,6 +18,7 @@
 //! | combinator | does |
 //! |---|---|
 //! | [`AttributeSelect`] | ranks the instances by the plan's attributes (left/right, top/bottom shelf, nearest, largest, colour words) |
+//! | [`PartByExclusion`] | when the part is not found, answers with the object less its other parts (from the catalogue), when those are found |
 //! | [`PartFallback`] | when the part is not found, answers with the whole object, marked `part_fallback = true` |
 //! | [`FirstNonEmpty`] | asks several segmenters in turn, the first that finds something answers |
 //!
@@ -33,6 +34,7 @@
 
 pub mod color;
 pub mod error;
+pub mod exclusion;
 pub mod mask_file;
 pub mod morph;
 #[cfg(feature = "onnx")]
@@ -43,6 +45,7 @@ pub mod sim;
 
 pub use color::{ColorSegmenter, HsvRange, NamedColor, Palette};
 pub use error::SegError;
+pub use exclusion::{ExclusionConfig, PartByExclusion};
 pub use mask_file::{LegendEntry, MaskFileSegmenter, MissingLabel};
 pub use morph::Connectivity;
 #[cfg(feature = "onnx")]

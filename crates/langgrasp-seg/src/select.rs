@@ -3,7 +3,8 @@
 //! whole object ([`PartFallback`]), try several segmenters in turn
 //! ([`FirstNonEmpty`]).
 //!
-//! A typical stack: `AttributeSelect::new(PartFallback::new(segmenter))`.
+//! A typical stack: `AttributeSelect::new(PartFallback::new(PartByExclusion::new(segmenter, config)))`
+//! ([`PartByExclusion`](crate::PartByExclusion): a missed part as the object less its other parts).
 
 use crate::color::Palette;
 use langgrasp_core::{PartSegmenter, Result, RgbdFrame, Segment, SegmentQuery};
