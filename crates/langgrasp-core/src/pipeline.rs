@@ -868,7 +868,14 @@ impl LangGrasp {
         let min_z = pts.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
         let support_z = support_height(loc, &pts, cam_to_world);
         let bottom = support_z.map_or(min_z, |s| s.min(min_z));
-        let shape = crate::placing::ItemShape::from_points(&pts, support_z);
+        // a long item seen shorter than it is (an end hidden, a part missed)
+        // is taken to go on at both ends
+        let length_m = crate::catalog::object(&target.object).map(|o| o.size_m[0]);
+        let shape =
+            crate::placing::ItemShape::from_points(&pts, support_z).map(|s| match length_m {
+                Some(l) => s.reaching(l),
+                None => s,
+            });
         (c, (c.z - bottom).max(0.0), shape)
     }
 

@@ -125,6 +125,71 @@ impl ItemShape {
     }
 }
 
+/// Spacing of the footprint points added where an item is longer than seen.
+const REACH_STEP_M: f32 = 0.005;
+
+impl ItemShape {
+    /// The footprint of a long item that is at least `length_m` long but was
+    /// seen shorter (one end behind something, or a thin part the segmenter
+    /// missed), lengthened at **both** ends by the shortfall along its
+    /// principal axis: the camera cannot tell which end goes on, so the
+    /// release must be free either way. Items seen at least as long, and
+    /// items less than three times as long as they are wide in the footprint,
+    /// are kept as they are.
+    ///
+    /// With the footprint's principal axis `a` (the larger eigenvector of
+    /// its 2 × 2 covariance) and the seen extent `[s₋, s₊]` along it, the
+    /// shortfall is `d = length_m − (s₊ − s₋)` and the points added are those
+    /// of the segments `s₊ … s₊ + d` and `s₋ − d … s₋` at the footprint's
+    /// two side lines and its middle line, every [`REACH_STEP_M`].
+    pub fn reaching(mut self, length_m: f32) -> Self {
+        let n = self.footprint.len();
+        if n < 3 || !(length_m.is_finite() && length_m > 0.0) {
+            return self;
+        }
+        let c = self.centre;
+        let (mut sxx, mut sxy, mut syy) = (0.0f32, 0.0f32, 0.0f32);
+        for p in &self.footprint {
+            let d = p - c;
+            sxx += d.x * d.x;
+            sxy += d.x * d.y;
+            syy += d.y * d.y;
+        }
+        // larger eigenvector of [[sxx, sxy], [sxy, syy]]
+        let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        let a = Vector2::new(angle.cos(), angle.sin());
+        let b = Vector2::new(-a.y, a.x);
+        let (mut s_lo, mut s_hi, mut t_lo, mut t_hi) = (
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        );
+        for p in &self.footprint {
+            let d = p - c;
+            let (s, t) = (d.dot(&a), d.dot(&b));
+            s_lo = s_lo.min(s);
+            s_hi = s_hi.max(s);
+            t_lo = t_lo.min(t);
+            t_hi = t_hi.max(t);
+        }
+        let (seen, wide) = (s_hi - s_lo, (t_hi - t_lo).max(1e-3));
+        let short = length_m - seen;
+        if !(short > REACH_STEP_M && seen >= 3.0 * wide) {
+            return self;
+        }
+        let steps = (short / REACH_STEP_M).ceil() as usize;
+        for k in 1..=steps {
+            let ds = (k as f32 * REACH_STEP_M).min(short);
+            for t in [t_lo, 0.5 * (t_lo + t_hi), t_hi] {
+                self.footprint.push(c + a * (s_hi + ds) + b * t);
+                self.footprint.push(c + a * (s_lo - ds) + b * t);
+            }
+        }
+        self
+    }
+}
+
 /// The destination: a rectangle of the world's xy plane searched for the
 /// item's centre, optionally narrowed to a convex outline, and the height of
 /// its floor.
@@ -697,6 +762,55 @@ mod tests {
             0.3,
             0.01,
         )
+    }
+
+    /// A rod's seen points: `len` long and 12 mm wide along `angle`.
+    fn rod_item(c: Point2<f32>, len: f32, angle: f32) -> Vec<Point3<f32>> {
+        let (a, b) = (
+            Vector2::new(angle.cos(), angle.sin()),
+            Vector2::new(-angle.sin(), angle.cos()),
+        );
+        let mut v = Vec::new();
+        for i in 0..=40 {
+            for j in 0..=3 {
+                let q = c + a * (len * (i as f32 / 40.0 - 0.5)) + b * (0.004 * j as f32 - 0.006);
+                v.push(Point3::new(q.x, q.y, 0.03));
+            }
+        }
+        v
+    }
+
+    /// Extent of `pts` along `dir`.
+    fn extent_along(pts: &[Point2<f32>], dir: Vector2<f32>) -> f32 {
+        let s = pts.iter().map(|p| p.coords.dot(&dir));
+        let (lo, hi) = s.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), x| {
+            (l.min(x), h.max(x))
+        });
+        hi - lo
+    }
+
+    #[test]
+    fn a_rod_seen_short_is_lengthened_at_both_ends() {
+        let angle = 0.5f32;
+        let (a, b) = (
+            Vector2::new(angle.cos(), angle.sin()),
+            Vector2::new(-angle.sin(), angle.cos()),
+        );
+        let c = Point2::new(0.4, -0.1);
+        let seen = ItemShape::from_points(&rod_item(c, 0.10, angle), Some(0.0)).unwrap();
+        let n = seen.footprint.len();
+        let long = seen.clone().reaching(0.14);
+        // 4 cm short: 4 cm more at each end, no wider, same centre
+        assert!((extent_along(&long.footprint, a) - 0.18).abs() < 1e-3);
+        assert!((extent_along(&long.footprint, b) - 0.012).abs() < 1e-3);
+        assert!(long.footprint.len() > n);
+        assert_eq!(long.centre, seen.centre);
+        // seen whole, not long, or no length: as it was
+        let whole = ItemShape::from_points(&rod_item(c, 0.14, angle), Some(0.0)).unwrap();
+        assert_eq!(whole.clone().reaching(0.14), whole);
+        let block = ItemShape::from_points(&square_item(c, 0.03), Some(0.0)).unwrap();
+        assert_eq!(block.clone().reaching(0.14), block);
+        assert_eq!(seen.clone().reaching(f32::NAN), seen);
     }
 
     fn square_item(c: Point2<f32>, half: f32) -> Vec<Point3<f32>> {
