@@ -1300,10 +1300,18 @@ fn plan_release_on(
         .map(|r| r.gripper_pose)
 }
 
-/// Height of the surface under the object seen as `pts` (world frame): the
-/// median height of the localization's context points that lie within
-/// 3 cm of the object's horizontal outline and below its lowest seen
-/// point. `None` when fewer than 10 such points were seen.
+/// Height of the surface under the object seen as `pts` (world frame).
+///
+/// The candidates are the localization's points off the target (the
+/// region's other points and the context cloud) that lie within
+/// [`SUPPORT_MARGIN_M`] of the object's horizontal bounding box, no higher
+/// than 5 mm above its lowest seen point and no more than 10 cm below it.
+/// Their heights are binned by [`SUPPORT_BIN_M`]; the support is the median
+/// of the fullest bin and its two neighbours. The fullest bin, not the
+/// median of all: when the object's foot is hidden (a mug in front of a
+/// vase), the points next to it are mostly the tops of what hides it, and
+/// the shelf shows further out as one flat band of heights. `None` when
+/// fewer than 10 points are in it.
 fn support_height(
     loc: &Localization,
     pts: &[Point3<f32>],
@@ -1312,7 +1320,10 @@ fn support_height(
     let target = loc.target.as_ref()?;
     let (lo, hi) = crate::placing::xy_bounds(pts.iter().map(|p| p.xy()));
     let min_z = pts.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
-    let margin = Vector2::repeat(0.03);
+    if !min_z.is_finite() {
+        return None;
+    }
+    let margin = Vector2::repeat(SUPPORT_MARGIN_M);
     let (lo, hi) = (lo - margin, hi + margin);
     let mut on_target = vec![false; loc.region.points.len()];
     for &i in target {
@@ -1320,26 +1331,54 @@ fn support_height(
             *t = true;
         }
     }
-    let mut zs: Vec<f32> = loc
+    let region_off_target = loc
         .region
         .points
         .iter()
         .zip(&on_target)
         .filter(|(_, t)| !**t)
-        .map(|(p, _)| cam_to_world * p)
+        .map(|(p, _)| p);
+    let context = loc.context.iter().flat_map(|c| c.points.iter());
+    let (z_lo, z_hi) = (min_z - 0.10, min_z + 0.005);
+    let zs: Vec<f32> = region_off_target
+        .chain(context)
+        .map(|p| cam_to_world * p)
         .filter(|p| {
-            p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y && p.z <= min_z + 0.005
+            p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y && p.z <= z_hi && p.z > z_lo
         })
         .map(|p| p.z)
-        .filter(|z| z.is_finite() && *z > min_z - 0.10)
+        .filter(|z| z.is_finite())
         .collect();
-    if zs.len() < 10 {
+    let bins = ((z_hi - z_lo) / SUPPORT_BIN_M).ceil() as usize + 1;
+    let bin = |z: f32| (((z - z_lo) / SUPPORT_BIN_M) as usize).min(bins - 1);
+    let mut count = vec![0usize; bins];
+    for &z in &zs {
+        count[bin(z)] += 1;
+    }
+    // the fullest bin with its neighbours (the lower bin on a tie)
+    let band = |k: usize| {
+        count[k.saturating_sub(1)..(k + 2).min(bins)]
+            .iter()
+            .sum::<usize>()
+    };
+    let best = (0..bins).max_by(|&a, &b| band(a).cmp(&band(b)).then(b.cmp(&a)))?;
+    let mut near: Vec<f32> = zs
+        .into_iter()
+        .filter(|&z| bin(z).abs_diff(best) <= 1)
+        .collect();
+    if near.len() < 10 {
         return None;
     }
-    let mid = zs.len() / 2;
-    let (_, m, _) = zs.select_nth_unstable_by(mid, f32::total_cmp);
+    let mid = near.len() / 2;
+    let (_, m, _) = near.select_nth_unstable_by(mid, f32::total_cmp);
     Some(*m)
 }
+
+/// How far around an object's horizontal bounding box the surface it stands
+/// on is looked for, metres.
+const SUPPORT_MARGIN_M: f32 = 0.05;
+/// Height bins of that search, metres.
+const SUPPORT_BIN_M: f32 = 0.004;
 
 /// The target points of a localization, in the world frame.
 fn target_points_world(loc: &Localization, cam_to_world: &Isometry3<f32>) -> Vec<Point3<f32>> {
@@ -1400,4 +1439,69 @@ fn handover_pose(h: &Held, user: &Point3<f32>, standoff_m: f32) -> Isometry3<f32
         Translation3::from(goal.coords),
         rot * h.grasp_world.pose.rotation,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PointCloud;
+
+    /// A vase 8 cm across whose lowest 3 cm are hidden (seen from z = 0.05),
+    /// on a shelf at z = 0.02; in front of it the top of a lying screwdriver
+    /// (z = 0.049) fills the region next to its outline, and the shelf shows
+    /// in the context further out.
+    fn hidden_foot(with_shelf: bool) -> (Localization, Vec<Point3<f32>>) {
+        let mut region = Vec::new();
+        let mut target = Vec::new();
+        for i in 0..20 {
+            for j in 0..10 {
+                let a = i as f32 / 20.0 * std::f32::consts::TAU;
+                target.push(region.len() as u32);
+                region.push(Point3::new(
+                    0.04 * a.cos(),
+                    0.04 * a.sin(),
+                    0.05 + 0.01 * j as f32,
+                ));
+            }
+        }
+        for i in 0..40 {
+            region.push(Point3::new(-0.06 + 0.003 * i as f32, -0.055, 0.049));
+        }
+        let mut context = Vec::new();
+        if with_shelf {
+            for i in 0..12 {
+                for j in 0..12 {
+                    let (x, y) = (-0.09 + 0.016 * i as f32, -0.09 + 0.016 * j as f32);
+                    if x.hypot(y) > 0.06 {
+                        context.push(Point3::new(x, y, 0.02));
+                    }
+                }
+            }
+        }
+        let pts: Vec<Point3<f32>> = target.iter().map(|&i| region[i as usize]).collect();
+        let loc = Localization {
+            region: PointCloud::from_points(region),
+            context: Some(PointCloud::from_points(context)),
+            target: Some(target),
+        };
+        (loc, pts)
+    }
+
+    #[test]
+    fn the_support_is_the_shelf_not_what_hides_the_foot() {
+        let (loc, pts) = hidden_foot(true);
+        let z = support_height(&loc, &pts, &Isometry3::identity()).unwrap();
+        assert!((z - 0.02).abs() < 1e-3, "support at {z}");
+        // with only the screwdriver seen, that is all there is to go by
+        let (loc, pts) = hidden_foot(false);
+        let z = support_height(&loc, &pts, &Isometry3::identity()).unwrap();
+        assert!((z - 0.049).abs() < 1e-3, "support at {z}");
+        // nothing beside it: unknown
+        let none = Localization {
+            region: PointCloud::from_points(pts.clone()),
+            context: None,
+            target: Some((0..pts.len() as u32).collect()),
+        };
+        assert_eq!(support_height(&none, &pts, &Isometry3::identity()), None);
+    }
 }
