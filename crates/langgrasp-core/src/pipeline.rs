@@ -870,7 +870,10 @@ impl LangGrasp {
         let bottom = support_z.map_or(min_z, |s| s.min(min_z));
         // a long item seen shorter than it is (an end hidden, a part missed)
         // is taken to go on at both ends
-        let length_m = crate::catalog::object(&target.object).map(|o| o.size_m[0]);
+        // (its longest typical dimension: a water bottle's is its height,
+        // its length once it lies down)
+        let length_m = crate::catalog::object(&target.object)
+            .map(|o| o.size_m.iter().copied().fold(0.0f32, f32::max));
         let shape =
             crate::placing::ItemShape::from_points(&pts, support_z).map(|s| match length_m {
                 Some(l) => s.reaching(l),

@@ -64,7 +64,9 @@ struct GridRelease {
     rest_z: f32,
 }
 
-/// Most footprint points checked per candidate.
+/// Most footprint points taken from the seen points (a long item seen
+/// shorter than it is gains six per [`REACH_STEP_M`] of the shortfall, see
+/// [`ItemShape::reaching`]).
 const MAX_FOOTPRINT: usize = 400;
 
 /// What the pipeline remembers of a held item's shape (world frame, at the

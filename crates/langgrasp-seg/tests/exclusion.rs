@@ -25,6 +25,18 @@ fn hammer(u0: u32, v0: u32, thick_px: u32) -> (Mask, Mask, Mask) {
     (whole, handle, head)
 }
 
+/// A frame of one hammer (`hammer(10, 25, thick_px)`); returns the frame and
+/// the hammer's handle.
+fn one_hammer(thick_px: u32) -> (RgbdFrame, Mask) {
+    let (whole, handle, head) = hammer(10, 25, thick_px);
+    let frame = frame_with(&[Obj {
+        label: "hammer",
+        mask: whole,
+        parts: vec![("handle", handle.clone()), ("head", head)],
+    }]);
+    (frame, handle)
+}
+
 fn frame_with(objs: &[Obj]) -> RgbdFrame {
     plain_frame(W, H)
         .with_ground_truth(ground_truth(W, H, objs))
@@ -55,12 +67,7 @@ fn handle_query() -> SegmentQuery {
 
 #[test]
 fn a_missed_handle_is_the_hammer_less_its_head() {
-    let (whole, handle, head) = hammer(10, 25, 8);
-    let frame = frame_with(&[Obj {
-        label: "hammer",
-        mask: whole,
-        parts: vec![("handle", handle.clone()), ("head", head)],
-    }]);
+    let (frame, handle) = one_hammer(8);
     // the segmenter alone misses the handle
     let plain = misses_thin_parts();
     assert!(plain.segment(&frame, &handle_query()).unwrap().is_empty());
@@ -82,12 +89,7 @@ fn a_missed_handle_is_the_hammer_less_its_head() {
 
 #[test]
 fn ragged_eroded_masks_leave_no_head_in_the_handle() {
-    let (whole, handle, head) = hammer(10, 25, 10);
-    let frame = frame_with(&[Obj {
-        label: "hammer",
-        mask: whole,
-        parts: vec![("handle", handle.clone()), ("head", head)],
-    }]);
+    let (frame, handle) = one_hammer(10);
     for seed in 0..20 {
         let sim = SimSegmenter::with_errors(
             ErrorModel {
@@ -227,12 +229,7 @@ fn found_parts_whole_objects_and_unknown_objects_pass_through() {
 
 #[test]
 fn a_bad_config_is_a_typed_error() {
-    let (whole, handle, head) = hammer(10, 25, 8);
-    let frame = frame_with(&[Obj {
-        label: "hammer",
-        mask: whole,
-        parts: vec![("handle", handle), ("head", head)],
-    }]);
+    let (frame, _) = one_hammer(8);
     for bad in [
         ExclusionConfig {
             margin_px: f32::NAN,
