@@ -141,8 +141,20 @@ impl<S: PartSegmenter> PartByExclusion<S> {
     /// `None` when a part is not found on it or nothing is left.
     fn remainder(&self, whole: &Segment, others: &[Vec<Segment>]) -> Option<(Mask, f32)> {
         let c = &self.config;
-        let near_whole = morph::dilate(&whole.mask, c.margin_px);
-        let mut taken = Mask::new(whole.mask.width(), whole.mask.height());
+        let (w, h) = (whole.mask.width(), whole.mask.height());
+        // Everything happens within the object's box grown past the margin
+        // and the opening: a pixel further out cannot reach the object's
+        // (the morphology on the full image cost ~75 ms at 1280 × 720).
+        let grow = (c.margin_px + c.open_radius_px).ceil() as u32 + 2;
+        let win = whole.mask.bbox()?.grow(grow, w, h);
+        let crop = |m: &Mask| {
+            Mask::from_fn(win.width(), win.height(), |u, v| {
+                m.get(u + win.u_min, v + win.v_min)
+            })
+        };
+        let object = crop(&whole.mask);
+        let near_whole = morph::dilate(&object, c.margin_px);
+        let mut taken = Mask::new(win.width(), win.height());
         let mut score = whole.score;
         for found in others {
             let mut any = false;
@@ -150,9 +162,10 @@ impl<S: PartSegmenter> PartByExclusion<S> {
                 if q.mask.check_same_size(&whole.mask, "part mask").is_err() || q.mask.is_empty() {
                     continue;
                 }
-                let on = overlap(&q.mask, &near_whole);
+                let q_in = crop(&q.mask);
+                let on = overlap(&q_in, &near_whole);
                 if on as f32 >= c.min_overlap * q.mask.count() as f32 {
-                    taken.union_with(&q.mask).ok()?;
+                    taken.union_with(&q_in).ok()?;
                     score = score.min(q.score);
                     any = true;
                 }
@@ -163,10 +176,9 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         }
         let taken = morph::dilate(&taken, c.margin_px);
         let left = Mask::from_vec(
-            whole.mask.width(),
-            whole.mask.height(),
-            whole
-                .mask
+            win.width(),
+            win.height(),
+            object
                 .data()
                 .iter()
                 .zip(taken.data())
@@ -181,7 +193,13 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         for p in pieces {
             part.union_with(&p).ok()?;
         }
-        Some((part, score))
+        let inside = |u: u32, v: u32| {
+            (win.u_min..win.u_max).contains(&u) && (win.v_min..win.v_max).contains(&v)
+        };
+        let full = Mask::from_fn(w, h, |u, v| {
+            inside(u, v) && part.get(u - win.u_min, v - win.v_min)
+        });
+        Some((full, score))
     }
 }
 
