@@ -290,8 +290,18 @@ pub(crate) fn rebuild(like: &Mask, data: Vec<u8>) -> Mask {
 /// distance from an inside pixel to the nearest outside pixel (a measure of
 /// how thick a part is). `0` for an empty mask; infinite for a full image.
 pub fn max_thickness_px(mask: &Mask) -> f32 {
-    let d = squared_distance_to(mask, false);
-    let m = mask
+    // On the mask's box grown by one pixel (the nearest outside pixel of
+    // an inside one is never further than the ring around the box), the
+    // same values as on the whole image, at a fraction of the cost.
+    let Some(b) = mask.bbox() else {
+        return 0.0;
+    };
+    let roi = b.grow(1, mask.width(), mask.height());
+    let crop = Mask::from_fn(roi.width(), roi.height(), |u, v| {
+        mask.get(u + roi.u_min, v + roi.v_min)
+    });
+    let d = squared_distance_to(&crop, false);
+    let m = crop
         .data()
         .iter()
         .zip(&d)
@@ -410,5 +420,40 @@ mod tests {
         let t = max_thickness_px(&bar);
         assert!((3.0..=5.0).contains(&t), "{t}");
         assert_eq!(max_thickness_px(&Mask::new(3, 3)), 0.0);
+        assert_eq!(
+            max_thickness_px(&Mask::from_fn(4, 3, |_, _| true)),
+            f32::INFINITY
+        );
+    }
+
+    #[test]
+    fn thickness_on_the_box_is_thickness_on_the_image() {
+        // blobs of random discs, some across the image's edges
+        let mut state = 12345u64;
+        let mut next = move |n: u32| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 33) % u64::from(n)) as i64
+        };
+        for _ in 0..40 {
+            let discs: Vec<(i64, i64, i64)> = (0..1 + next(4))
+                .map(|_| (next(70) - 5, next(50) - 5, 1 + next(9)))
+                .collect();
+            let m = Mask::from_fn(60, 40, |u, v| {
+                discs
+                    .iter()
+                    .any(|&(x, y, r)| (u as i64 - x).pow(2) + (v as i64 - y).pow(2) <= r * r)
+            });
+            let d = squared_distance_to(&m, false);
+            let whole = m
+                .data()
+                .iter()
+                .zip(&d)
+                .filter(|(b, _)| **b != 0)
+                .map(|(_, &dd)| dd)
+                .fold(0.0f32, f32::max);
+            assert_eq!(max_thickness_px(&m), 2.0 * whole.sqrt(), "{discs:?}");
+        }
     }
 }
