@@ -230,17 +230,19 @@ fn write_pictures(
             _ => continue,
         };
         let release = matches!(s.step.action, Action::Place | Action::Handover);
-        let mut grasps = ranked.clone();
-        if let (true, Some(pose), Some(h)) = (release, arm_pose, &held) {
-            grasps.insert(
-                0,
-                Grasp {
+        let grasps: std::borrow::Cow<[Grasp]> = match (release, arm_pose, &held) {
+            (true, Some(pose), Some(h)) => {
+                let hand = Grasp {
                     pose: det.frame.camera_to_world.inverse() * pose,
                     ..h.clone()
-                },
-            );
-        }
-        let grasps = &grasps;
+                };
+                std::iter::once(hand)
+                    .chain(ranked.iter().cloned())
+                    .collect()
+            }
+            _ => std::borrow::Cow::Borrowed(ranked.as_slice()),
+        };
+        let grasps = &*grasps;
         let stem = format!(
             "step{}_{}_{}{tag}",
             s.step.step,

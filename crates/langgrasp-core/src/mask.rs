@@ -200,6 +200,29 @@ impl Mask {
         Ok(())
     }
 
+    /// The pixels of `window` as a mask of the window's size (pixels of the
+    /// window outside this mask are outside).
+    pub fn crop(&self, window: &PixelBox) -> Mask {
+        Mask::from_fn(window.width(), window.height(), |u, v| {
+            self.get(u + window.u_min, v + window.v_min)
+        })
+    }
+
+    /// A `width × height` mask holding this one with its corner at
+    /// `(u_min, v_min)`: the inverse of [`Mask::crop`] (pixels that fall
+    /// outside are dropped).
+    pub fn placed_at(&self, u_min: u32, v_min: u32, width: u32, height: u32) -> Mask {
+        let mut out = Mask::new(width, height);
+        for v in 0..self.height {
+            for u in 0..self.width {
+                if self.get(u, v) {
+                    out.set(u + u_min, v + v_min, true);
+                }
+            }
+        }
+        out
+    }
+
     /// Fails with [`Error::SizeMismatch`] unless `other` has this mask's size.
     pub fn check_same_size(&self, other: &Mask, what: &str) -> Result<()> {
         self.check_size(other.width, other.height, what)
@@ -286,6 +309,39 @@ mod tests {
         assert_eq!(Mask::new(4, 4).bbox(), None);
         let g = m.bbox().unwrap().grow(3, 10, 8);
         assert_eq!((g.u_min, g.v_min, g.u_max, g.v_max), (0, 0, 8, 8));
+    }
+
+    #[test]
+    fn crop_and_place_back() {
+        let m = Mask::from_fn(10, 8, |u, v| (u + 2 * v) % 3 == 0);
+        let w = PixelBox {
+            u_min: 3,
+            v_min: 2,
+            u_max: 9,
+            v_max: 7,
+        };
+        let c = m.crop(&w);
+        assert_eq!((c.width(), c.height()), (6, 5));
+        assert_eq!(c.get(0, 0), m.get(3, 2));
+        assert_eq!(c.get(5, 4), m.get(8, 6));
+        let back = c.placed_at(w.u_min, w.v_min, 10, 8);
+        let window = |u: u32, v: u32| (3..9).contains(&u) && (2..7).contains(&v);
+        assert_eq!(
+            back,
+            Mask::from_fn(10, 8, |u, v| window(u, v) && m.get(u, v))
+        );
+        // a window past the edge reads outside; placing past it drops
+        let edge = m.crop(&PixelBox {
+            u_min: 8,
+            v_min: 6,
+            u_max: 12,
+            v_max: 9,
+        });
+        assert!(!edge.get(3, 2));
+        assert_eq!(
+            edge.placed_at(8, 6, 10, 8),
+            Mask::from_fn(10, 8, |u, v| u >= 8 && v >= 6 && m.get(u, v))
+        );
     }
 
     #[test]

@@ -68,6 +68,8 @@ struct GridRelease {
 /// shorter than it is gains six per [`REACH_STEP_M`] of the shortfall, see
 /// [`ItemShape::reaching`]).
 const MAX_FOOTPRINT: usize = 400;
+/// Spacing of the footprint points added where an item is longer than seen.
+const REACH_STEP_M: f32 = 0.005;
 
 /// What the pipeline remembers of a held item's shape (world frame, at the
 /// moment it was grasped).
@@ -125,12 +127,7 @@ impl ItemShape {
             top_z,
         })
     }
-}
 
-/// Spacing of the footprint points added where an item is longer than seen.
-const REACH_STEP_M: f32 = 0.005;
-
-impl ItemShape {
     /// The footprint of a long item that is at least `length_m` long but was
     /// seen shorter (one end behind something, or a thin part the segmenter
     /// missed), lengthened at **both** ends by the shortfall along its

@@ -124,8 +124,8 @@ pub struct PartByExclusion<S> {
 }
 
 impl<S: PartSegmenter> PartByExclusion<S> {
-    /// Wraps `inner`. The config is checked on the first query: an invalid
-    /// one gives [`Error::InvalidInput`] there.
+    /// Wraps `inner`. The config is checked on every query: an invalid one
+    /// gives [`Error::InvalidInput`] there.
     pub fn new(inner: S, config: ExclusionConfig) -> Self {
         let name = format!("part-by-exclusion({})", inner.name());
         PartByExclusion {
@@ -147,12 +147,7 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         // (the morphology on the full image cost ~75 ms at 1280 × 720).
         let grow = (c.margin_px + c.open_radius_px).ceil() as u32 + 2;
         let win = whole.mask.bbox()?.grow(grow, w, h);
-        let crop = |m: &Mask| {
-            Mask::from_fn(win.width(), win.height(), |u, v| {
-                m.get(u + win.u_min, v + win.v_min)
-            })
-        };
-        let object = crop(&whole.mask);
+        let object = whole.mask.crop(&win);
         let near_whole = morph::dilate(&object, c.margin_px);
         let mut taken = Mask::new(win.width(), win.height());
         let mut score = whole.score;
@@ -162,7 +157,7 @@ impl<S: PartSegmenter> PartByExclusion<S> {
                 if q.mask.check_same_size(&whole.mask, "part mask").is_err() || q.mask.is_empty() {
                     continue;
                 }
-                let q_in = crop(&q.mask);
+                let q_in = q.mask.crop(&win);
                 let on = overlap(&q_in, &near_whole);
                 if on as f32 >= c.min_overlap * q.mask.count() as f32 {
                     taken.union_with(&q_in).ok()?;
@@ -175,17 +170,9 @@ impl<S: PartSegmenter> PartByExclusion<S> {
             }
         }
         let taken = morph::dilate(&taken, c.margin_px);
-        let left = Mask::from_vec(
-            win.width(),
-            win.height(),
-            object
-                .data()
-                .iter()
-                .zip(taken.data())
-                .map(|(&o, &t)| u8::from(o != 0 && t == 0))
-                .collect(),
-        )
-        .ok()?;
+        let left = Mask::from_fn(win.width(), win.height(), |u, v| {
+            object.get(u, v) && !taken.get(u, v)
+        });
         let left = morph::open(&left, c.open_radius_px);
         let mut pieces =
             morph::connected_components(&left, Connectivity::Eight, c.min_area_px).into_iter();
@@ -193,13 +180,7 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         for p in pieces {
             part.union_with(&p).ok()?;
         }
-        let inside = |u: u32, v: u32| {
-            (win.u_min..win.u_max).contains(&u) && (win.v_min..win.v_max).contains(&v)
-        };
-        let full = Mask::from_fn(w, h, |u, v| {
-            inside(u, v) && part.get(u - win.u_min, v - win.v_min)
-        });
-        Some((full, score))
+        Some((part.placed_at(win.u_min, win.v_min, w, h), score))
     }
 }
 

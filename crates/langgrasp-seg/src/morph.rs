@@ -296,19 +296,19 @@ pub fn max_thickness_px(mask: &Mask) -> f32 {
     let Some(b) = mask.bbox() else {
         return 0.0;
     };
-    let roi = b.grow(1, mask.width(), mask.height());
-    let crop = Mask::from_fn(roi.width(), roi.height(), |u, v| {
-        mask.get(u + roi.u_min, v + roi.v_min)
-    });
-    let d = squared_distance_to(&crop, false);
-    let m = crop
-        .data()
+    let crop = mask.crop(&b.grow(1, mask.width(), mask.height()));
+    2.0 * largest_inside(&crop, &squared_distance_to(&crop, false)).sqrt()
+}
+
+/// The largest of `values` (one per pixel) over the mask's inside pixels, 0
+/// when none.
+fn largest_inside(mask: &Mask, values: &[f32]) -> f32 {
+    mask.data()
         .iter()
-        .zip(&d)
+        .zip(values)
         .filter(|(b, _)| **b != 0)
-        .map(|(_, &dd)| dd)
-        .fold(0.0f32, f32::max);
-    2.0 * m.sqrt()
+        .map(|(_, &x)| x)
+        .fold(0.0f32, f32::max)
 }
 
 #[cfg(test)]
@@ -445,14 +445,7 @@ mod tests {
                     .iter()
                     .any(|&(x, y, r)| (u as i64 - x).pow(2) + (v as i64 - y).pow(2) <= r * r)
             });
-            let d = squared_distance_to(&m, false);
-            let whole = m
-                .data()
-                .iter()
-                .zip(&d)
-                .filter(|(b, _)| **b != 0)
-                .map(|(_, &dd)| dd)
-                .fold(0.0f32, f32::max);
+            let whole = largest_inside(&m, &squared_distance_to(&m, false));
             assert_eq!(max_thickness_px(&m), 2.0 * whole.sqrt(), "{discs:?}");
         }
     }

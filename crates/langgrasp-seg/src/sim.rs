@@ -181,7 +181,7 @@ impl ErrorModel {
         let margin = (shift.abs() + amp).ceil() as u32 + 2;
         let roi = bbox.grow(margin, mask.width(), mask.height());
         let (rw, rh) = (roi.width(), roi.height());
-        let crop = Mask::from_fn(rw, rh, |u, v| mask.get(u + roi.u_min, v + roi.v_min));
+        let crop = mask.crop(&roi);
         let d_out = morph::squared_distance_to(&crop, false);
         let d_in = morph::squared_distance_to(&crop, true);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
