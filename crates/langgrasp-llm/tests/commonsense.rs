@@ -90,7 +90,7 @@ fn explicit_requests_with_synonyms_and_politeness() {
     let sc = table(OFFICE);
     assert_eq!(
         plan_of(&sc, "Could you pick up the pen?"),
-        ["grasp pen:body"]
+        ["grasp pen"]
     );
     assert_eq!(
         plan_of(&sc, "hey robot, would you kindly grab the banana for me"),
@@ -183,7 +183,7 @@ fn implicit_needs_in_other_words() {
     );
     assert_eq!(
         plan_of(&sc, "I have to jot something down."),
-        ["grasp pen:body", "handover pen"]
+        ["grasp pen", "handover pen"]
     );
     assert_eq!(
         plan_of(&sc, "I need to cut this ribbon."),
@@ -419,21 +419,21 @@ fn clarifying_questions() {
     let r = talk(&sc, &["I need something to write with.", "the marker"]);
     assert_eq!(
         steps(r[1].plan().unwrap()),
-        ["grasp marker:body", "handover marker"]
+        ["grasp marker", "handover marker"]
     );
     let r = talk(&sc, &["I need something to write with.", "Whichever."]);
     assert!(r[1].plan().is_some(), "{:?}", r[1]);
     let r = talk(&sc, &["Put it in the mug.", "the pen"]);
     assert_eq!(
         steps(r[1].plan().unwrap()),
-        ["grasp pen:body", "place pen>mug"]
+        ["grasp pen", "place pen>mug"]
     );
     // a missing destination is asked for
     let r = talk(&sc, &["Move the pen.", "into the cup"]);
     assert!(is_question(&r[0]));
     assert_eq!(
         steps(r[1].plan().unwrap()),
-        ["grasp pen:body", "place pen>cup"]
+        ["grasp pen", "place pen>cup"]
     );
     // one candidate: no question
     let sc = table(&["pen", "cup", "hammer"]);

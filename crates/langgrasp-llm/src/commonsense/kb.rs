@@ -30,9 +30,15 @@ pub(crate) enum Purpose {
 /// | plate | rim | rim |
 /// | vase | neck | neck |
 /// | bowl | rim | rim (any part is acceptable) |
+/// | pen, marker | none: either part | none |
 /// | everything else | body | body (any part is acceptable) |
+///
+/// A pen or a marker is held wherever it is best seen: its body is often
+/// half hidden and its cap small, and neither end matters to the person who
+/// takes it or to the container it goes into.
 pub(crate) fn grasp_part(object: &str, purpose: Purpose) -> Option<&'static str> {
     let part = match (object, purpose) {
+        ("pen" | "marker", _) => return None,
         ("hammer", Purpose::HandOver) => "head",
         ("screwdriver", Purpose::HandOver) => "shaft",
         ("fruit knife" | "scissors", Purpose::HandOver) => "blade",

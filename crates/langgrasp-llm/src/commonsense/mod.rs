@@ -1949,12 +1949,39 @@ mod tests {
     }
 
     #[test]
-    fn every_object_has_a_valid_part_for_both_purposes() {
+    fn every_object_but_pen_and_marker_has_a_valid_part_for_both_purposes() {
         for o in catalog::OBJECTS {
             for p in [Purpose::Use, Purpose::HandOver] {
-                let part = kb::grasp_part(o.name, p).expect(o.name);
-                assert!(o.has_part(part), "{} {part}", o.name);
+                match kb::grasp_part(o.name, p) {
+                    Some(part) => assert!(o.has_part(part), "{} {part}", o.name),
+                    None => assert!(matches!(o.name, "pen" | "marker"), "{}", o.name),
+                }
             }
+        }
+    }
+
+    #[test]
+    fn a_pen_is_held_by_either_part_even_when_it_is_for_writing() {
+        let scene = SceneContext::from_objects(["pen", "marker", "mug"], None);
+        for said in [
+            "Pick up the pen.",
+            "I need to sign this form.",
+            "Put the marker into the mug.",
+        ] {
+            let reply = CommonsenseParser::new()
+                .parse(&scene, &Dialogue::from_user(said))
+                .unwrap();
+            let plan = reply.plan().expect(said);
+            let grasp = plan
+                .steps
+                .iter()
+                .find(|s| s.action == Action::Grasp)
+                .expect(said);
+            assert!(
+                matches!(grasp.target.object.as_str(), "pen" | "marker"),
+                "{said}"
+            );
+            assert_eq!(grasp.target.part, None, "{said}");
         }
     }
 
