@@ -88,10 +88,7 @@ const DESK: &[&str] = &[
 #[test]
 fn explicit_requests_with_synonyms_and_politeness() {
     let sc = table(OFFICE);
-    assert_eq!(
-        plan_of(&sc, "Could you pick up the pen?"),
-        ["grasp pen"]
-    );
+    assert_eq!(plan_of(&sc, "Could you pick up the pen?"), ["grasp pen"]);
     assert_eq!(
         plan_of(&sc, "hey robot, would you kindly grab the banana for me"),
         ["grasp banana:body", "handover banana"]
@@ -424,17 +421,11 @@ fn clarifying_questions() {
     let r = talk(&sc, &["I need something to write with.", "Whichever."]);
     assert!(r[1].plan().is_some(), "{:?}", r[1]);
     let r = talk(&sc, &["Put it in the mug.", "the pen"]);
-    assert_eq!(
-        steps(r[1].plan().unwrap()),
-        ["grasp pen", "place pen>mug"]
-    );
+    assert_eq!(steps(r[1].plan().unwrap()), ["grasp pen", "place pen>mug"]);
     // a missing destination is asked for
     let r = talk(&sc, &["Move the pen.", "into the cup"]);
     assert!(is_question(&r[0]));
-    assert_eq!(
-        steps(r[1].plan().unwrap()),
-        ["grasp pen", "place pen>cup"]
-    );
+    assert_eq!(steps(r[1].plan().unwrap()), ["grasp pen", "place pen>cup"]);
     // one candidate: no question
     let sc = table(&["pen", "cup", "hammer"]);
     assert!(
