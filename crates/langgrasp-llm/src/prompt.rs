@@ -101,6 +101,7 @@ screwdriver shaft) so that the person receives the handle.\n\
 - A mug is held by its handle, a basket is carried by its handle, a plate by its rim, a vase by its neck, \
 a water bottle by its body; a spoon handed to a person by either end.\n\
 - Cups without a handle, bowls, fruit, phones and other one-part items: any part (part null is fine).\n\
+- Pens and markers: either part (part null) unless the user names one.\n\
 - Name the part on the grasp step; the following place or handover step may repeat it.\n\n",
     );
     p.push_str("## When to ask, when to decline\n");
