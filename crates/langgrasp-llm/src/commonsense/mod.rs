@@ -1983,6 +1983,12 @@ mod tests {
             );
             assert_eq!(grasp.target.part, None, "{said}");
         }
+        // a part the user names is kept
+        let reply = CommonsenseParser::new()
+            .parse(&scene, &Dialogue::from_user("Pick up the pen by its cap."))
+            .unwrap();
+        let plan = reply.plan().unwrap();
+        assert_eq!(plan.steps[0].target.part.as_deref(), Some("cap"));
     }
 
     #[test]
