@@ -480,10 +480,13 @@ fn build(name: &str) -> (Vec<Piece>, f32, Vec<UnitQuaternion<f32>>) {
             let col = [245, 245, 240];
             b.cyl_z(1, col, [0.0, 0.0, 0.004], 0.04, 0.004);
             b.ring(1, col, 0.0, 0.10, 0.035, 0.04, 0.035, 0.04, 16);
+            // the handle's arms start inside the wall (outer radius 0.04,
+            // inner 0.035): an end sphere centred at x = 0.041 reaches the
+            // inner surface and no further, so nothing shows inside the cup
             let hc = [30, 90, 170];
-            b.capsule(0, hc, [0.036, 0.0, 0.08], [0.068, 0.0, 0.08], 0.006);
+            b.capsule(0, hc, [0.041, 0.0, 0.08], [0.068, 0.0, 0.08], 0.006);
             b.capsule(0, hc, [0.068, 0.0, 0.08], [0.068, 0.0, 0.025], 0.006);
-            b.capsule(0, hc, [0.068, 0.0, 0.025], [0.036, 0.0, 0.025], 0.006);
+            b.capsule(0, hc, [0.068, 0.0, 0.025], [0.041, 0.0, 0.025], 0.006);
             0.32
         }
         "cup" => {
@@ -637,6 +640,11 @@ mod tests {
         // inside the cup volume there is nothing; the wall is solid
         assert!(m.distance_to_point_m(&Point3::new(0.0, 0.0, 0.05)) > 0.03);
         assert!(m.distance_to_point_m(&Point3::new(0.0375, 0.0, 0.05)) < 1e-6);
+        // the handle's arms end in the wall: nothing of them inside the cup
+        for z in [0.025f32, 0.08] {
+            let d = m.distance_to_point_m(&Point3::new(0.0345, 0.0, z));
+            assert!(d > 1e-4, "handle inside the cup at z = {z}: {d}");
+        }
         assert_eq!(m.nearest_part(&Point3::new(0.07, 0.0, 0.05)), "handle");
         assert_eq!(m.nearest_part(&Point3::new(-0.04, 0.0, 0.05)), "body");
         let h = ObjectModel::new("hammer").unwrap();
