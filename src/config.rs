@@ -59,11 +59,12 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmenterConfig {
-    /// When a part is not found, take it as the object less its other parts
-    /// (`langgrasp_seg::PartByExclusion`) before falling back to the whole
-    /// object (`pipeline.part_fallback`).
+    /// When a part is not found (or found only off its object), take it as
+    /// the object less its other parts (`langgrasp_seg::PartByExclusion`)
+    /// before falling back to the whole object (`pipeline.part_fallback`).
     pub part_by_exclusion: bool,
-    /// The margin, opening and sizes of that subtraction.
+    /// The margin, opening and sizes of that subtraction, and whether a
+    /// found part is checked to lie on its object.
     pub exclusion: ExclusionConfig,
 }
 

@@ -24,6 +24,12 @@
 //! fallback (the whole object, [`PartFallback`](crate::PartFallback) or the
 //! pipeline's) decides.
 //!
+//! A part the segmenter does find must lie on an instance of its object
+//! (`min_overlap` of its pixels within `margin_px` of it; see
+//! [`ExclusionConfig::check_found_parts`]): a mask on another item (the
+//! segmenter's answer for a handle hidden behind its mug) is dropped, and
+//! the part is then looked for as a missed one.
+//!
 //! ```
 //! use langgrasp_core::{Mask, PartSegmenter, Result, RgbdFrame, Segment, SegmentQuery};
 //! use langgrasp_seg::{ExclusionConfig, PartByExclusion};
@@ -57,7 +63,9 @@
 //! ```
 
 use crate::morph::{self, Connectivity};
-use langgrasp_core::{Error, Mask, PartSegmenter, Result, RgbdFrame, Segment, SegmentQuery};
+use langgrasp_core::{
+    Error, Mask, PartSegmenter, PixelBox, Result, RgbdFrame, Segment, SegmentQuery,
+};
 use serde::{Deserialize, Serialize};
 
 /// The parameters of [`PartByExclusion`] (see the [module docs](self)).
@@ -74,17 +82,24 @@ pub struct ExclusionConfig {
     /// Share of another part's mask that must lie on the object (within
     /// `margin_px`) for it to count as that object's part.
     pub min_overlap: f32,
+    /// Whether a part the segmenter does find is checked to lie on an
+    /// instance of its object (`min_overlap` of its pixels within
+    /// `margin_px`), and dropped otherwise: a segmenter may answer a
+    /// hidden handle with another item. Costs one whole-object query per
+    /// part query that finds something (default `true`).
+    pub check_found_parts: bool,
 }
 
 impl Default for ExclusionConfig {
     /// A 4 px margin, a 1.5 px opening, pieces of 30 px and more, half of a
-    /// part's mask on the object.
+    /// part's mask on the object, found parts checked.
     fn default() -> Self {
         ExclusionConfig {
             margin_px: 4.0,
             open_radius_px: 1.5,
             min_area_px: 30,
             min_overlap: 0.5,
+            check_found_parts: true,
         }
     }
 }
@@ -112,10 +127,11 @@ impl ExclusionConfig {
     }
 }
 
-/// Answers a part query the inner segmenter finds nothing for with the
-/// object's instances less their other parts (see the [module docs](self)).
-/// Queries for whole objects, for parts that are found, and for objects or
-/// parts outside the catalogue pass through unchanged.
+/// Answers a part query the inner segmenter finds nothing for (or nothing
+/// on the object) with the object's instances less their other parts (see
+/// the [module docs](self)). Queries for whole objects, for parts found on
+/// their object, and for objects or parts outside the catalogue pass
+/// through unchanged.
 #[derive(Debug, Clone)]
 pub struct PartByExclusion<S> {
     inner: S,
@@ -139,6 +155,32 @@ impl<S: PartSegmenter> PartByExclusion<S> {
     /// other parts (`others[j]`: every mask found for part `j`) are taken
     /// away, with the score it is given (the lowest of the masks used), or
     /// `None` when a part is not found on it or nothing is left.
+    /// Whether at least `min_overlap` of `part`'s pixels lie within
+    /// `margin_px` of `object` (masks of another size never do).
+    fn lies_on(&self, part: &Mask, object: &Mask) -> bool {
+        if part.check_same_size(object, "part mask").is_err() {
+            return false;
+        }
+        let grow = self.config.margin_px.ceil() as u32 + 1;
+        let Some(win) = object
+            .bbox()
+            .map(|b| b.grow(grow, object.width(), object.height()))
+        else {
+            return false;
+        };
+        let near = morph::dilate(&object.crop(&win), self.config.margin_px);
+        self.lies_near(part, &near, &win)
+    }
+
+    /// Whether at least `min_overlap` of `part`'s pixels are in `near` (an
+    /// object's mask dilated by the margin and cropped to `win`; `part` has
+    /// the object's size).
+    fn lies_near(&self, part: &Mask, near: &Mask, win: &PixelBox) -> bool {
+        !part.is_empty()
+            && overlap(&part.crop(win), near) as f32
+                >= self.config.min_overlap * part.count() as f32
+    }
+
     fn remainder(&self, whole: &Segment, others: &[Vec<Segment>]) -> Option<(Mask, f32)> {
         let c = &self.config;
         let (w, h) = (whole.mask.width(), whole.mask.height());
@@ -154,13 +196,11 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         for found in others {
             let mut any = false;
             for q in found {
-                if q.mask.check_same_size(&whole.mask, "part mask").is_err() || q.mask.is_empty() {
+                if q.mask.check_same_size(&whole.mask, "part mask").is_err() {
                     continue;
                 }
-                let q_in = q.mask.crop(&win);
-                let on = overlap(&q_in, &near_whole);
-                if on as f32 >= c.min_overlap * q.mask.count() as f32 {
-                    taken.union_with(&q_in).ok()?;
+                if self.lies_near(&q.mask, &near_whole, &win) {
+                    taken.union_with(&q.mask.crop(&win)).ok()?;
                     score = score.min(q.score);
                     any = true;
                 }
@@ -204,9 +244,6 @@ impl<S: PartSegmenter> PartSegmenter for PartByExclusion<S> {
         let Some(part) = query.part.as_deref() else {
             return Ok(found);
         };
-        if !found.is_empty() {
-            return Ok(found);
-        }
         let Some(info) = langgrasp_core::catalog::object(query.object.trim()) else {
             return Ok(found);
         };
@@ -218,8 +255,21 @@ impl<S: PartSegmenter> PartSegmenter for PartByExclusion<S> {
         if siblings.is_empty() {
             return Ok(found);
         }
+        if !found.is_empty() && !self.config.check_found_parts {
+            return Ok(found);
+        }
         let wholes = self.inner.segment(frame, &query.whole_object())?;
         if wholes.is_empty() {
+            return Ok(found);
+        }
+        // a part lies on its object: a mask found for it elsewhere (another
+        // item the segmenter took for it) is dropped, and the part is then
+        // looked for as a missed one
+        let found: Vec<Segment> = found
+            .into_iter()
+            .filter(|f| wholes.iter().any(|w| self.lies_on(&f.mask, &w.mask)))
+            .collect();
+        if !found.is_empty() {
             return Ok(found);
         }
         let mut others = Vec::with_capacity(siblings.len());

@@ -2,7 +2,7 @@
 
 mod common;
 use common::*;
-use langgrasp_core::{Error, Mask, PartSegmenter, RgbdFrame, SegmentQuery};
+use langgrasp_core::{Error, Mask, PartSegmenter, RgbdFrame, Segment, SegmentQuery};
 use langgrasp_seg::{ErrorModel, ExclusionConfig, PartByExclusion, PartFallback, SimSegmenter};
 
 const W: u32 = 120;
@@ -224,6 +224,86 @@ fn found_parts_whole_objects_and_unknown_objects_pass_through() {
             .segment(&frame, &SegmentQuery::part("wrench", "handle"))
             .unwrap()
             .is_empty()
+    );
+}
+
+/// Answers a handle query with `wrong` (another item's mask), and every
+/// other query as the error-free simulated segmenter does.
+struct TakesForTheHandle {
+    sim: SimSegmenter,
+    wrong: Mask,
+}
+
+impl PartSegmenter for TakesForTheHandle {
+    fn name(&self) -> &str {
+        "takes-for-the-handle"
+    }
+    fn segment(&self, frame: &RgbdFrame, q: &SegmentQuery) -> langgrasp_core::Result<Vec<Segment>> {
+        if q.part.as_deref() == Some("handle") {
+            return Ok(vec![Segment {
+                object: q.object.clone(),
+                part: q.part.clone(),
+                mask: self.wrong.clone(),
+                score: 0.5,
+                part_fallback: false,
+            }]);
+        }
+        self.sim.segment(frame, q)
+    }
+}
+
+#[test]
+fn a_part_found_on_another_item_is_dropped() {
+    let (whole, handle, head) = hammer(10, 25, 8);
+    let tape = rect(W, H, 100, 45, 118, 58);
+    let frame = frame_with(&[
+        Obj {
+            label: "hammer",
+            mask: whole,
+            parts: vec![("handle", handle.clone()), ("head", head)],
+        },
+        Obj {
+            label: "tape",
+            mask: tape.clone(),
+            parts: vec![],
+        },
+    ]);
+    let wrong = || TakesForTheHandle {
+        sim: SimSegmenter::new(),
+        wrong: tape.clone(),
+    };
+    // the tape is dropped, and the handle found as the hammer less its head
+    let seg = PartByExclusion::new(wrong(), ExclusionConfig::default());
+    let got = seg.segment(&frame, &handle_query()).unwrap();
+    assert_eq!(got.len(), 1);
+    assert!(
+        inside(&got[0].mask, &handle),
+        "nothing of the tape or the head"
+    );
+    assert!(got[0].mask.iou(&handle).unwrap() > 0.9);
+    // unchecked, the segmenter's answer stands
+    let unchecked = PartByExclusion::new(
+        wrong(),
+        ExclusionConfig {
+            check_found_parts: false,
+            ..ExclusionConfig::default()
+        },
+    );
+    assert_eq!(
+        unchecked.segment(&frame, &handle_query()).unwrap()[0].mask,
+        tape
+    );
+    // a handle mask on the hammer stands either way
+    let on_it = PartByExclusion::new(
+        TakesForTheHandle {
+            sim: SimSegmenter::new(),
+            wrong: handle.clone(),
+        },
+        ExclusionConfig::default(),
+    );
+    assert_eq!(
+        on_it.segment(&frame, &handle_query()).unwrap()[0].mask,
+        handle
     );
 }
 
