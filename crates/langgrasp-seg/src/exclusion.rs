@@ -151,10 +151,6 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         }
     }
 
-    /// The part of one object instance `whole` left once the masks of its
-    /// other parts (`others[j]`: every mask found for part `j`) are taken
-    /// away, with the score it is given (the lowest of the masks used), or
-    /// `None` when a part is not found on it or nothing is left.
     /// Whether at least `min_overlap` of `part`'s pixels lie within
     /// `margin_px` of `object` (masks of another size never do).
     fn lies_on(&self, part: &Mask, object: &Mask) -> bool {
@@ -181,6 +177,10 @@ impl<S: PartSegmenter> PartByExclusion<S> {
                 >= self.config.min_overlap * part.count() as f32
     }
 
+    /// The part of one object instance `whole` left once the masks of its
+    /// other parts (`others[j]`: every mask found for part `j`) are taken
+    /// away, with the score it is given (the lowest of the masks used), or
+    /// `None` when a part is not found on it or nothing is left.
     fn remainder(&self, whole: &Segment, others: &[Vec<Segment>]) -> Option<(Mask, f32)> {
         let c = &self.config;
         let (w, h) = (whole.mask.width(), whole.mask.height());

@@ -37,6 +37,26 @@ fn one_hammer(thick_px: u32) -> (RgbdFrame, Mask) {
     (frame, handle)
 }
 
+/// A frame of `hammer(10, 25, 8)` and a roll of tape seen as `tape` (in
+/// front of the hammer where they overlap); returns the frame and the
+/// hammer's handle.
+fn hammer_and_tape(tape: Mask) -> (RgbdFrame, Mask) {
+    let (whole, handle, head) = hammer(10, 25, 8);
+    let frame = frame_with(&[
+        Obj {
+            label: "hammer",
+            mask: whole,
+            parts: vec![("handle", handle.clone()), ("head", head)],
+        },
+        Obj {
+            label: "tape",
+            mask: tape,
+            parts: vec![],
+        },
+    ]);
+    (frame, handle)
+}
+
 fn frame_with(objs: &[Obj]) -> RgbdFrame {
     plain_frame(W, H)
         .with_ground_truth(ground_truth(W, H, objs))
@@ -141,20 +161,7 @@ fn without_every_other_part_there_is_no_answer() {
 fn a_hidden_part_is_not_made_up() {
     // a box in front hides the handle: the hammer seen is its head, and what
     // is left of it once the head is taken away is nothing
-    let (whole, handle, head) = hammer(10, 25, 8);
-    let cover = rect(W, H, 5, 15, 70, 45);
-    let frame = frame_with(&[
-        Obj {
-            label: "hammer",
-            mask: whole,
-            parts: vec![("handle", handle), ("head", head)],
-        },
-        Obj {
-            label: "tape",
-            mask: cover,
-            parts: vec![],
-        },
-    ]);
+    let (frame, _) = hammer_and_tape(rect(W, H, 5, 15, 70, 45));
     let seg = PartByExclusion::new(SimSegmenter::new(), ExclusionConfig::default());
     assert!(seg.segment(&frame, &handle_query()).unwrap().is_empty());
     assert_eq!(
@@ -254,20 +261,8 @@ impl PartSegmenter for TakesForTheHandle {
 
 #[test]
 fn a_part_found_on_another_item_is_dropped() {
-    let (whole, handle, head) = hammer(10, 25, 8);
     let tape = rect(W, H, 100, 45, 118, 58);
-    let frame = frame_with(&[
-        Obj {
-            label: "hammer",
-            mask: whole,
-            parts: vec![("handle", handle.clone()), ("head", head)],
-        },
-        Obj {
-            label: "tape",
-            mask: tape.clone(),
-            parts: vec![],
-        },
-    ]);
+    let (frame, handle) = hammer_and_tape(tape.clone());
     let wrong = || TakesForTheHandle {
         sim: SimSegmenter::new(),
         wrong: tape.clone(),
