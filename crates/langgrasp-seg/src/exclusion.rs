@@ -151,56 +151,50 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         }
     }
 
-    /// Whether at least `min_overlap` of `part`'s pixels lie within
-    /// `margin_px` of `object` (masks of another size never do).
-    fn lies_on(&self, part: &Mask, object: &Mask) -> bool {
-        if part.check_same_size(object, "part mask").is_err() {
-            return false;
-        }
-        let grow = self.config.margin_px.ceil() as u32 + 1;
-        let Some(win) = object
-            .bbox()
-            .map(|b| b.grow(grow, object.width(), object.height()))
-        else {
-            return false;
-        };
-        let near = morph::dilate(&object.crop(&win), self.config.margin_px);
-        self.lies_near(part, &near, &win)
+    /// One object instance's mask cropped to its box grown past the margin
+    /// and the opening (a pixel further out cannot reach the object: the
+    /// morphology on the full image cost ~75 ms at 1280 × 720), and the
+    /// same dilated by the margin; `None` for an empty mask.
+    fn around(&self, whole: &Mask) -> Option<Around> {
+        let c = &self.config;
+        let grow = (c.margin_px + c.open_radius_px).ceil() as u32 + 2;
+        let win = whole.bbox()?.grow(grow, whole.width(), whole.height());
+        let object = whole.crop(&win);
+        let near = morph::dilate(&object, c.margin_px);
+        Some(Around { win, object, near })
     }
 
-    /// Whether at least `min_overlap` of `part`'s pixels are in `near` (an
-    /// object's mask dilated by the margin and cropped to `win`; `part` has
-    /// the object's size).
-    fn lies_near(&self, part: &Mask, near: &Mask, win: &PixelBox) -> bool {
-        !part.is_empty()
-            && overlap(&part.crop(win), near) as f32
+    /// Whether at least `min_overlap` of `part`'s pixels lie within the
+    /// margin of the object of `around` (`whole`: that object's full mask;
+    /// a mask of another size never does).
+    fn lies_on(&self, part: &Mask, whole: &Mask, around: &Around) -> bool {
+        part.check_same_size(whole, "part mask").is_ok()
+            && !part.is_empty()
+            && overlap(&part.crop(&around.win), &around.near) as f32
                 >= self.config.min_overlap * part.count() as f32
     }
 
-    /// The part of one object instance `whole` left once the masks of its
-    /// other parts (`others[j]`: every mask found for part `j`) are taken
-    /// away, with the score it is given (the lowest of the masks used), or
-    /// `None` when a part is not found on it or nothing is left.
-    fn remainder(&self, whole: &Segment, others: &[Vec<Segment>]) -> Option<(Mask, f32)> {
+    /// The part of one object instance `whole` (seen as `around`) left once
+    /// the masks of its other parts (`others[j]`: every mask found for part
+    /// `j`) are taken away, with the score it is given (the lowest of the
+    /// masks used), or `None` when a part is not found on it or nothing is
+    /// left.
+    fn remainder(
+        &self,
+        whole: &Segment,
+        around: &Around,
+        others: &[Vec<Segment>],
+    ) -> Option<(Mask, f32)> {
         let c = &self.config;
         let (w, h) = (whole.mask.width(), whole.mask.height());
-        // Everything happens within the object's box grown past the margin
-        // and the opening: a pixel further out cannot reach the object's
-        // (the morphology on the full image cost ~75 ms at 1280 × 720).
-        let grow = (c.margin_px + c.open_radius_px).ceil() as u32 + 2;
-        let win = whole.mask.bbox()?.grow(grow, w, h);
-        let object = whole.mask.crop(&win);
-        let near_whole = morph::dilate(&object, c.margin_px);
+        let Around { win, object, .. } = around;
         let mut taken = Mask::new(win.width(), win.height());
         let mut score = whole.score;
         for found in others {
             let mut any = false;
             for q in found {
-                if q.mask.check_same_size(&whole.mask, "part mask").is_err() {
-                    continue;
-                }
-                if self.lies_near(&q.mask, &near_whole, &win) {
-                    taken.union_with(&q.mask.crop(&win)).ok()?;
+                if self.lies_on(&q.mask, &whole.mask, around) {
+                    taken.union_with(&q.mask.crop(win)).ok()?;
                     score = score.min(q.score);
                     any = true;
                 }
@@ -222,6 +216,16 @@ impl<S: PartSegmenter> PartByExclusion<S> {
         }
         Some((part.placed_at(win.u_min, win.v_min, w, h), score))
     }
+}
+
+/// An object instance's neighbourhood, for [`PartByExclusion`].
+struct Around {
+    /// The box grown past the margin and the opening.
+    win: PixelBox,
+    /// The object's mask within `win`.
+    object: Mask,
+    /// `object` dilated by the margin.
+    near: Mask,
 }
 
 /// Pixels inside both masks (same size).
@@ -262,12 +266,20 @@ impl<S: PartSegmenter> PartSegmenter for PartByExclusion<S> {
         if wholes.is_empty() {
             return Ok(found);
         }
+        let arounds: Vec<(&Segment, Around)> = wholes
+            .iter()
+            .filter_map(|w| Some((w, self.around(&w.mask)?)))
+            .collect();
         // a part lies on its object: a mask found for it elsewhere (another
         // item the segmenter took for it) is dropped, and the part is then
         // looked for as a missed one
         let found: Vec<Segment> = found
             .into_iter()
-            .filter(|f| wholes.iter().any(|w| self.lies_on(&f.mask, &w.mask)))
+            .filter(|f| {
+                arounds
+                    .iter()
+                    .any(|(w, a)| self.lies_on(&f.mask, &w.mask, a))
+            })
             .collect();
         if !found.is_empty() {
             return Ok(found);
@@ -280,15 +292,14 @@ impl<S: PartSegmenter> PartSegmenter for PartByExclusion<S> {
             };
             let masks = self.inner.segment(frame, &q)?;
             if masks.is_empty() {
-                return Ok(found);
+                return Ok(Vec::new());
             }
             others.push(masks);
         }
-        let mut out: Vec<Segment> = wholes
+        let mut out: Vec<Segment> = arounds
             .iter()
-            .filter(|w| !w.mask.is_empty())
-            .filter_map(|w| {
-                let (mask, score) = self.remainder(w, &others)?;
+            .filter_map(|(w, around)| {
+                let (mask, score) = self.remainder(w, around, &others)?;
                 Some(Segment {
                     object: query.object.clone(),
                     part: query.part.clone(),
