@@ -24,13 +24,13 @@ use crate::convert;
 use crate::judge::{self, GraspOutcome};
 use crate::world::{
     BodyKind, Geometry, HandoverRecord, HeldObject, ObjectStatus, PlaceRecord, SimWorld,
-    WorldEvent, WorldState, first_intersection, inside, over_footprint, rests_in, settle,
+    WorldEvent, WorldState, first_box_intersection, first_intersection, inside, over_footprint,
+    rests_in, settle,
 };
 use langgrasp_core::{
     ArmBackend, ArmCommand, ArmFailure, ArmReport, Error, Gripper, Result, Workspace,
 };
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
-use parry3d::shape::Cuboid;
 use std::sync::Arc;
 
 /// The simulated arm. Shares its [`SimWorld`] with the camera.
@@ -61,8 +61,8 @@ fn gripper_hits(
     let b = gripper.boxes(width_m.min(gripper.max_opening_m), depth_m);
     for bx in [b.left_finger, b.right_finger, b.palm] {
         let p = convert::pose(&(pose * Translation3::from(bx.center.coords)));
-        let cub = Cuboid::new(convert::vec(&bx.half_extents));
-        if let Some(i) = first_intersection(geo, &p, &cub, Some(skip)) {
+        if let Some(i) = first_box_intersection(geo, &p, convert::vec(&bx.half_extents), Some(skip))
+        {
             return Some(geo.bodies[i].name.clone());
         }
     }

@@ -344,10 +344,10 @@ pub(crate) fn judge(
             if !body.aabb.intersects(&aabb) {
                 continue;
             }
+            // (exact: parry's GJK calls a box within millimetres of a thin
+            // piece intersecting, see `overlap`)
             let touching =
-                parry3d::query::intersection_test(&pose, &cub, &body.pose, &*body.shape.0)
-                    .map(|r| r.intersecting)
-                    .unwrap_or(true);
+                crate::overlap::box_overlaps(&pose, cub.half_extents, &body.pose, &*body.shape.0);
             if touching {
                 let is_target = matches!(body.kind, BodyKind::Object(_))
                     && target.is_some_and(|t| t.object == body.name);

@@ -39,6 +39,7 @@ pub mod error;
 pub mod judge;
 pub mod mesh;
 pub mod models;
+mod overlap;
 mod raycast;
 pub mod scene;
 pub mod world;

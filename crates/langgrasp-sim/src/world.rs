@@ -533,6 +533,20 @@ pub(crate) fn first_intersection(
     })
 }
 
+/// Finds the first body the box of half extents `half` at `pose` overlaps
+/// (exactly, see `overlap`), excluding object `skip`.
+pub(crate) fn first_box_intersection(
+    geo: &Geometry,
+    pose: &Pose,
+    half: parry3d::math::Vector,
+    skip: Option<usize>,
+) -> Option<usize> {
+    geo.bodies.iter().position(|b| {
+        !matches!(b.kind, BodyKind::Object(k) if Some(k) == skip)
+            && crate::overlap::box_overlaps(pose, half, &b.pose, &*b.shape.0)
+    })
+}
+
 /// Rotation that levels a posed model onto its nearest resting orientation,
 /// keeping its heading: rotates the model's rest "up" axis (the one closest
 /// to world up) onto world `z`.
