@@ -20,6 +20,15 @@
 //! - **capsules**: the same distance along the axis segment `a + t·(b − a)`,
 //!   convex in `t`, minimised by golden-section search, against `r²`.
 //!
+//! Two shapes (an item carried or set down, against the scene) overlap when
+//! two of their pieces do: each pair of convex pieces is decided by GJK on
+//! their support functions in `f64` ([`shapes_overlap`]; cylinders exact
+//! there), the distance between them being the distance from the origin to
+//! their Minkowski difference, found by refining a simplex of support
+//! points toward it until the next support point brings it no nearer than
+//! `1e-10` relative (`1e-9` m absolute): the pieces overlap when that
+//! distance is at most `1e-9` m.
+//!
 //! Other shapes (none in the models) fall back to parry.
 
 use nalgebra::{Isometry3, Vector3};
@@ -114,6 +123,221 @@ fn overlaps_in(
     parry3d::query::intersection_test(box_pose, &parry3d::shape::Cuboid::new(half), pose, shape)
         .map(|r| r.intersecting)
         .unwrap_or(true)
+}
+
+/// Whether `a` at `pa` and `b` at `pb` overlap (or touch): some convex
+/// piece of one overlaps some piece of the other (see the module docs).
+pub(crate) fn shapes_overlap(pa: &Pose, a: &dyn Shape, pb: &Pose, b: &dyn Shape) -> bool {
+    if !a.compute_aabb(pa).intersects(&b.compute_aabb(pb)) {
+        return false;
+    }
+    let (mut ka, mut kb) = (Vec::new(), Vec::new());
+    if !(pieces(pa, a, &mut ka) && pieces(pb, b, &mut kb)) {
+        return parry3d::query::intersection_test(pa, a, pb, b)
+            .map(|r| r.intersecting)
+            .unwrap_or(true);
+    }
+    ka.iter().any(|(ba, ca)| {
+        kb.iter()
+            .any(|(bb, cb)| ba.intersects(bb) && gjk_distance(ca, cb) <= TOUCH_M)
+    })
+}
+
+/// Distance at which two pieces count as touching, metres.
+const TOUCH_M: f64 = 1e-9;
+
+/// A convex piece posed in the world, in `f64`.
+enum Convex {
+    /// Half extents.
+    Cuboid(Isometry3<f64>, Vector3<f64>),
+    /// Vertices, world frame.
+    Hull(Vec<Vector3<f64>>),
+    /// About the local `y` axis: half height, radius.
+    Cylinder(Isometry3<f64>, f64, f64),
+    /// Centre, radius.
+    Ball(Vector3<f64>, f64),
+    /// Segment ends (world), radius.
+    Capsule(Vector3<f64>, Vector3<f64>, f64),
+}
+
+impl Convex {
+    /// The point of the piece furthest along `d` (non-zero).
+    fn support(&self, d: &Vector3<f64>) -> Vector3<f64> {
+        let unit = |d: &Vector3<f64>| d / d.norm().max(1e-300);
+        match self {
+            Convex::Cuboid(iso, h) => {
+                let l = iso.rotation.inverse() * d;
+                let s = |x: f64, h: f64| if x < 0.0 { -h } else { h };
+                let p = Vector3::new(s(l.x, h.x), s(l.y, h.y), s(l.z, h.z));
+                iso.rotation * p + iso.translation.vector
+            }
+            Convex::Hull(vs) => *vs
+                .iter()
+                .max_by(|a, b| a.dot(d).total_cmp(&b.dot(d)))
+                .unwrap_or(&Vector3::zeros()),
+            Convex::Cylinder(iso, hh, r) => {
+                let l = iso.rotation.inverse() * d;
+                let radial = Vector3::new(l.x, 0.0, l.z);
+                let n = radial.norm();
+                let rim = if n > 1e-300 {
+                    radial * (r / n)
+                } else {
+                    Vector3::zeros()
+                };
+                let p = rim + Vector3::new(0.0, if l.y < 0.0 { -hh } else { *hh }, 0.0);
+                iso.rotation * p + iso.translation.vector
+            }
+            Convex::Ball(c, r) => c + unit(d) * *r,
+            Convex::Capsule(a, b, r) => {
+                let end = if a.dot(d) >= b.dot(d) { a } else { b };
+                end + unit(d) * *r
+            }
+        }
+    }
+}
+
+/// The convex pieces of `shape` at `pose` with their world bounds into
+/// `out`; `false` when a piece is of a kind not handled here.
+fn pieces(pose: &Pose, shape: &dyn Shape, out: &mut Vec<(Aabb, Convex)>) -> bool {
+    if let Some(c) = shape.as_compound() {
+        return c
+            .shapes()
+            .iter()
+            .all(|(sub, s)| pieces(&(*pose * *sub), &**s, out));
+    }
+    let iso = to_f64(&convert::iso(pose));
+    let v = |p: Vector| {
+        (iso * nalgebra::Point3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z))).coords
+    };
+    let piece = if let Some(c) = shape.as_cuboid() {
+        let e = c.half_extents;
+        Convex::Cuboid(iso, Vector3::new(e.x, e.y, e.z).cast())
+    } else if let Some(c) = shape.as_convex_polyhedron() {
+        Convex::Hull(c.points().iter().map(|p| v(*p)).collect())
+    } else if let Some(c) = shape.as_cylinder() {
+        Convex::Cylinder(iso, f64::from(c.half_height), f64::from(c.radius))
+    } else if let Some(b) = shape.as_ball() {
+        Convex::Ball(v(Vector::ZERO), f64::from(b.radius))
+    } else if let Some(c) = shape.as_capsule() {
+        Convex::Capsule(v(c.segment.a), v(c.segment.b), f64::from(c.radius))
+    } else {
+        return false;
+    };
+    out.push((shape.compute_aabb(pose), piece));
+    true
+}
+
+/// The distance between two convex pieces (0 when they overlap), by GJK
+/// (see the module docs).
+fn gjk_distance(a: &Convex, b: &Convex) -> f64 {
+    let support = |d: &Vector3<f64>| a.support(d) - b.support(&-d);
+    let mut simplex: Vec<Vector3<f64>> = vec![support(&Vector3::x())];
+    let mut v = simplex[0];
+    for _ in 0..128 {
+        let vv = v.norm_squared();
+        if vv <= TOUCH_M * TOUCH_M {
+            return 0.0;
+        }
+        let w = support(&-v);
+        // no support point gets nearer than this: converged
+        if vv - v.dot(&w) <= 1e-10 * vv || simplex.iter().any(|s| (s - w).norm_squared() == 0.0) {
+            return vv.sqrt();
+        }
+        simplex.push(w);
+        let (closest, kept) = closest_on_simplex(&simplex);
+        simplex = kept;
+        v = closest;
+        if simplex.len() == 4 {
+            // the origin is inside the tetrahedron
+            return 0.0;
+        }
+    }
+    v.norm()
+}
+
+/// The point of the simplex `s` (1 to 4 points) nearest the origin, and the
+/// smallest face of it that holds that point: every face's affine
+/// projection of the origin with non-negative barycentric coordinates is a
+/// candidate, the nearest wins.
+fn closest_on_simplex(s: &[Vector3<f64>]) -> (Vector3<f64>, Vec<Vector3<f64>>) {
+    let n = s.len();
+    let mut best: Option<(f64, Vector3<f64>, u32)> = None;
+    for mask in 1u32..(1 << n) {
+        let idx: Vec<usize> = (0..n).filter(|i| mask & (1 << i) != 0).collect();
+        let Some(p) = project_origin(&idx.iter().map(|&i| s[i]).collect::<Vec<_>>()) else {
+            continue;
+        };
+        let d = p.norm_squared();
+        // (a smaller face first on ties: the loop visits masks by value,
+        // so compare the counts)
+        let better = match best {
+            None => true,
+            Some((bd, _, bm)) => d < bd || (d == bd && mask.count_ones() < bm.count_ones()),
+        };
+        if better {
+            best = Some((d, p, mask));
+        }
+    }
+    match best {
+        Some((_, p, mask)) => (
+            p,
+            (0..n)
+                .filter(|i| mask & (1 << i) != 0)
+                .map(|i| s[i])
+                .collect(),
+        ),
+        None => (s[0], vec![s[0]]),
+    }
+}
+
+/// The projection of the origin onto the affine hull of `pts` (1 to 4
+/// points) when it lies in their convex hull (every barycentric coordinate
+/// `≥ −1e-12`), else `None` (also for a degenerate face).
+fn project_origin(pts: &[Vector3<f64>]) -> Option<Vector3<f64>> {
+    let p0 = pts[0];
+    let k = pts.len() - 1;
+    if k == 0 {
+        return Some(p0);
+    }
+    // minimise |p0 + Σ λᵢ eᵢ|²: G λ = −(eᵢ · p0)
+    let e: Vec<Vector3<f64>> = pts[1..].iter().map(|p| p - p0).collect();
+    let mut g = [[0.0f64; 4]; 3];
+    for i in 0..k {
+        for j in 0..k {
+            g[i][j] = e[i].dot(&e[j]);
+        }
+        g[i][3] = -e[i].dot(&p0);
+    }
+    // Gaussian elimination with partial pivoting
+    let scale = (0..k).map(|i| g[i][i]).fold(0.0f64, f64::max);
+    for c in 0..k {
+        let piv = (c..k).max_by(|&x, &y| g[x][c].abs().total_cmp(&g[y][c].abs()))?;
+        if g[piv][c].abs() <= 1e-14 * scale.max(1e-300) {
+            return None;
+        }
+        g.swap(c, piv);
+        for r in 0..k {
+            if r != c {
+                let f = g[r][c] / g[c][c];
+                let pivot_row = g[c];
+                for (x, p) in g[r].iter_mut().zip(pivot_row).skip(c) {
+                    *x -= f * p;
+                }
+            }
+        }
+    }
+    let lam: Vec<f64> = (0..k).map(|i| g[i][3] / g[i][i]).collect();
+    let l0 = 1.0 - lam.iter().sum::<f64>();
+    if l0 < -1e-12 || lam.iter().any(|&l| l < -1e-12) {
+        return None;
+    }
+    Some(
+        p0 + e
+            .iter()
+            .zip(&lam)
+            .map(|(e, l)| e * *l)
+            .sum::<Vector3<f64>>(),
+    )
 }
 
 fn to_f64(iso: &Isometry3<f32>) -> Isometry3<f64> {
@@ -221,6 +445,9 @@ mod tests {
         };
         assert!(!box_overlaps(&at(0.0), half, &Pose::IDENTITY, &hull));
         assert!(box_overlaps(&at(0.007), half, &Pose::IDENTITY, &hull));
+        let palm = Cuboid::new(half);
+        assert!(!shapes_overlap(&at(0.0), &palm, &Pose::IDENTITY, &hull));
+        assert!(shapes_overlap(&at(0.007), &palm, &Pose::IDENTITY, &hull));
         // the same pair ten times larger, where parry is right, agrees
         let big: Vec<Vector> = v.iter().map(|p| *p * 10.0).collect();
         let big = ConvexPolyhedron::from_convex_hull(&big).unwrap();
@@ -340,5 +567,79 @@ mod tests {
         }
         // both outcomes were exercised
         assert!(hits > 100 && misses > 100, "{hits} hits, {misses} misses");
+    }
+
+    /// Pairs of pieces of every kind, posed at random near each other, agree
+    /// with parry on the pair scaled ×10 (outside 0.2 mm of touching), and
+    /// with the box test where one of them is a box.
+    #[test]
+    fn piece_pairs_agree_with_parry_at_a_scale_where_it_is_exact() {
+        let mut next = uniform(11);
+        let hull_pts: Vec<Vector> = (0..12)
+            .map(|_| Vector::new(next() * 0.03, next() * 0.005, next() * 0.08))
+            .collect();
+        let kinds = |k: f32| -> Vec<SharedShape> {
+            vec![
+                SharedShape::new(Cuboid::new(Vector::new(0.02, 0.004, 0.05) * k)),
+                SharedShape::new(
+                    ConvexPolyhedron::from_convex_hull(
+                        &hull_pts.iter().map(|p| *p * k).collect::<Vec<_>>(),
+                    )
+                    .unwrap(),
+                ),
+                SharedShape::new(Cylinder::new(0.05 * k, 0.012 * k)),
+                SharedShape::new(Ball::new(0.015 * k)),
+                SharedShape::new(Capsule::new(
+                    Vector::new(-0.03, 0.0, 0.01) * k,
+                    Vector::new(0.04, 0.01, -0.02) * k,
+                    0.004 * k,
+                )),
+            ]
+        };
+        let (small, large) = (kinds(1.0), kinds(10.0));
+        let (mut hits, mut misses) = (0, 0);
+        for i in 0..small.len() {
+            for j in 0..small.len() {
+                for _ in 0..120 {
+                    let axis = Vector::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize();
+                    let pa = Pose::from_parts(
+                        Vector::new(next() - 0.5, next() - 0.5, next() - 0.5) * 0.1
+                            + Vector::new(0.4, -0.2, 0.7),
+                        Rot3::from_axis_angle(axis, next() * 6.0),
+                    );
+                    let pb = Pose::from_parts(
+                        Vector::new(0.4, -0.2, 0.7),
+                        Rot3::from_axis_angle(Vector::new(0.2, 0.9, 0.1).normalize(), 0.8),
+                    );
+                    let big = |p: &Pose| Pose::from_parts(p.translation * 10.0, p.rotation);
+                    let (la, lb) = (&*large[i], &*large[j]);
+                    let d = parry3d::query::distance(&big(&pa), la, &big(&pb), lb)
+                        .unwrap()
+                        .distance
+                        / 10.0;
+                    let pen = parry3d::query::contact(&big(&pa), la, &big(&pb), lb, 0.0)
+                        .unwrap()
+                        .map_or(0.0, |c| -c.dist / 10.0);
+                    let ours = shapes_overlap(&pa, &*small[i], &pb, &*small[j]);
+                    if d > 2e-4 {
+                        misses += 1;
+                        assert!(
+                            !ours,
+                            "pieces {i}, {j}: apart by {d} m, reported overlapping"
+                        );
+                    } else if pen > 2e-4 {
+                        hits += 1;
+                        assert!(ours, "pieces {i}, {j}: {pen} m deep, reported apart");
+                    }
+                    // (the box test's cylinder is a prism, slightly larger)
+                    if let Some(c) = small[i].as_cuboid()
+                        && j != 2
+                    {
+                        assert_eq!(box_overlaps(&pa, c.half_extents, &pb, &*small[j]), ours);
+                    }
+                }
+            }
+        }
+        assert!(hits > 300 && misses > 300, "{hits} hits, {misses} misses");
     }
 }

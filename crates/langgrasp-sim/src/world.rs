@@ -527,9 +527,9 @@ pub(crate) fn first_intersection(
         if matches!(b.kind, BodyKind::Object(k) if Some(k) == skip) || !b.aabb.intersects(&aabb) {
             return false;
         }
-        parry3d::query::intersection_test(pose, shape, &b.pose, &*b.shape.0)
-            .map(|r| r.intersecting)
-            .unwrap_or(false)
+        // (exact: parry's GJK calls pieces millimetres apart intersecting,
+        // see `overlap`)
+        crate::overlap::shapes_overlap(pose, shape, &b.pose, &*b.shape.0)
     })
 }
 
