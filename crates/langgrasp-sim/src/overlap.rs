@@ -479,6 +479,40 @@ mod tests {
         }
     }
 
+    /// One piece of each kind the models use, `k` times the size.
+    fn piece_kinds(k: f32) -> Vec<SharedShape> {
+        let mut next = uniform(5);
+        let hull_pts: Vec<Vector> = (0..12)
+            .map(|_| Vector::new(next() * 0.03, next() * 0.005, next() * 0.08) * k)
+            .collect();
+        vec![
+            SharedShape::new(Cuboid::new(Vector::new(0.02, 0.004, 0.05) * k)),
+            SharedShape::new(ConvexPolyhedron::from_convex_hull(&hull_pts).unwrap()),
+            SharedShape::new(Cylinder::new(0.05 * k, 0.012 * k)),
+            SharedShape::new(Ball::new(0.015 * k)),
+            SharedShape::new(Capsule::new(
+                Vector::new(-0.03, 0.0, 0.01) * k,
+                Vector::new(0.04, 0.01, -0.02) * k,
+                0.004 * k,
+            )),
+        ]
+    }
+
+    /// parry's distance and penetration depth (0 when apart) of `a` at `pa`
+    /// and `b` at `pb`, both given ten times their size, in metres of the
+    /// original size.
+    fn parry_x10(pa: &Pose, a: &dyn Shape, pb: &Pose, b: &dyn Shape) -> (f32, f32) {
+        let big = |p: &Pose| Pose::from_parts(p.translation * 10.0, p.rotation);
+        let d = parry3d::query::distance(&big(pa), a, &big(pb), b)
+            .unwrap()
+            .distance
+            / 10.0;
+        let pen = parry3d::query::contact(&big(pa), a, &big(pb), b, 0.0)
+            .unwrap()
+            .map_or(0.0, |c| -c.dist / 10.0);
+        (d, pen)
+    }
+
     /// Random boxes near each kind of piece agree with parry's answer on the
     /// same pair scaled to ten times its size (where its tolerances are far
     /// below the gaps), except within 0.2 mm of touching; a compound
@@ -486,44 +520,10 @@ mod tests {
     #[test]
     fn agrees_with_parry_at_a_scale_where_it_is_exact() {
         let mut next = uniform(7);
-        let hull_pts: Vec<Vector> = (0..12)
-            .map(|_| Vector::new(next() * 0.03, next() * 0.005, next() * 0.08))
+        let shapes: Vec<(SharedShape, SharedShape)> = piece_kinds(1.0)
+            .into_iter()
+            .zip(piece_kinds(10.0))
             .collect();
-        let shapes: Vec<(SharedShape, SharedShape)> = vec![
-            (
-                SharedShape::new(Cuboid::new(Vector::new(0.02, 0.004, 0.05))),
-                SharedShape::new(Cuboid::new(Vector::new(0.2, 0.04, 0.5))),
-            ),
-            (
-                SharedShape::new(ConvexPolyhedron::from_convex_hull(&hull_pts).unwrap()),
-                SharedShape::new(
-                    ConvexPolyhedron::from_convex_hull(
-                        &hull_pts.iter().map(|p| *p * 10.0).collect::<Vec<_>>(),
-                    )
-                    .unwrap(),
-                ),
-            ),
-            (
-                SharedShape::new(Cylinder::new(0.05, 0.012)),
-                SharedShape::new(Cylinder::new(0.5, 0.12)),
-            ),
-            (
-                SharedShape::new(Ball::new(0.015)),
-                SharedShape::new(Ball::new(0.15)),
-            ),
-            (
-                SharedShape::new(Capsule::new(
-                    Vector::new(-0.03, 0.0, 0.01),
-                    Vector::new(0.04, 0.01, -0.02),
-                    0.004,
-                )),
-                SharedShape::new(Capsule::new(
-                    Vector::new(-0.3, 0.0, 0.1),
-                    Vector::new(0.4, 0.1, -0.2),
-                    0.04,
-                )),
-            ),
-        ];
         let (mut hits, mut misses) = (0, 0);
         for (small, large) in &shapes {
             for _ in 0..400 {
@@ -535,16 +535,7 @@ mod tests {
                 let box_pose = Pose::from_parts(centre, q);
                 let qs = Rot3::from_axis_angle(Vector::new(0.2, 0.9, 0.1).normalize(), 0.8);
                 let pose = Pose::from_parts(Vector::new(0.4, -0.2, 0.7), qs);
-                let big = |p: &Pose| Pose::from_parts(p.translation * 10.0, p.rotation);
-                let cub = Cuboid::new(half * 10.0);
-                let d = parry3d::query::distance(&big(&box_pose), &cub, &big(&pose), &**large)
-                    .unwrap()
-                    .distance
-                    / 10.0;
-                let pen =
-                    parry3d::query::contact(&big(&box_pose), &cub, &big(&pose), &**large, 0.0)
-                        .unwrap()
-                        .map_or(0.0, |c| -c.dist / 10.0);
+                let (d, pen) = parry_x10(&box_pose, &Cuboid::new(half * 10.0), &pose, &**large);
                 let ours = box_overlaps(&box_pose, half, &pose, &**small);
                 if d > 2e-4 {
                     misses += 1;
@@ -575,28 +566,7 @@ mod tests {
     #[test]
     fn piece_pairs_agree_with_parry_at_a_scale_where_it_is_exact() {
         let mut next = uniform(11);
-        let hull_pts: Vec<Vector> = (0..12)
-            .map(|_| Vector::new(next() * 0.03, next() * 0.005, next() * 0.08))
-            .collect();
-        let kinds = |k: f32| -> Vec<SharedShape> {
-            vec![
-                SharedShape::new(Cuboid::new(Vector::new(0.02, 0.004, 0.05) * k)),
-                SharedShape::new(
-                    ConvexPolyhedron::from_convex_hull(
-                        &hull_pts.iter().map(|p| *p * k).collect::<Vec<_>>(),
-                    )
-                    .unwrap(),
-                ),
-                SharedShape::new(Cylinder::new(0.05 * k, 0.012 * k)),
-                SharedShape::new(Ball::new(0.015 * k)),
-                SharedShape::new(Capsule::new(
-                    Vector::new(-0.03, 0.0, 0.01) * k,
-                    Vector::new(0.04, 0.01, -0.02) * k,
-                    0.004 * k,
-                )),
-            ]
-        };
-        let (small, large) = (kinds(1.0), kinds(10.0));
+        let (small, large) = (piece_kinds(1.0), piece_kinds(10.0));
         let (mut hits, mut misses) = (0, 0);
         for i in 0..small.len() {
             for j in 0..small.len() {
@@ -611,15 +581,7 @@ mod tests {
                         Vector::new(0.4, -0.2, 0.7),
                         Rot3::from_axis_angle(Vector::new(0.2, 0.9, 0.1).normalize(), 0.8),
                     );
-                    let big = |p: &Pose| Pose::from_parts(p.translation * 10.0, p.rotation);
-                    let (la, lb) = (&*large[i], &*large[j]);
-                    let d = parry3d::query::distance(&big(&pa), la, &big(&pb), lb)
-                        .unwrap()
-                        .distance
-                        / 10.0;
-                    let pen = parry3d::query::contact(&big(&pa), la, &big(&pb), lb, 0.0)
-                        .unwrap()
-                        .map_or(0.0, |c| -c.dist / 10.0);
+                    let (d, pen) = parry_x10(&pa, &*large[i], &pb, &*large[j]);
                     let ours = shapes_overlap(&pa, &*small[i], &pb, &*small[j]);
                     if d > 2e-4 {
                         misses += 1;
