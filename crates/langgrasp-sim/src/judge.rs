@@ -9,7 +9,9 @@
 //!    (both fingers and the palm) swept from [`APPROACH_DISTANCE_M`] back
 //!    along `−approach` to the grasp pose. The sweep of a box translated
 //!    along its own `z` axis is exactly a longer box, so each sweep is one
-//!    cuboid test. Anything it touches is a [`ArmFailure::Collision`] named
+//!    cuboid test, decided exactly piece by piece (separating axes in
+//!    `f64`; parry's GJK called a palm 3.5 mm above a cup's rim touching
+//!    it). Anything it touches is a [`ArmFailure::Collision`] named
 //!    `table`, `shelf`, `wall` or the object's name (fixtures are reported
 //!    before objects, other objects before the target).
 //! 3. **Closing**: each finger pad is sampled with a grid of rays cast
