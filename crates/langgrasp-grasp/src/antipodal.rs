@@ -139,7 +139,12 @@
 //!      (none when its normals turn toward the other jaw: the edge of what
 //!      was seen of a round item, which goes on under that finger); with
 //!      neither jaw seen (a low box's sides, the camera above) the term is
-//!      half the smaller credit;
+//!      half the smaller credit; an unseen jaw at a box's edge (a flat,
+//!      level top seen up to it, the hand closing level) pushes on the
+//!      hidden vertical face under the edge, whose normal is level and
+//!      square to the edge line (the content's outline across the pad):
+//!      the term is multiplied by `q` of that normal against the closing
+//!      axis (0 for a pinch across a corner, pushing on two faces at 45°);
 //!    - centring: `1 − |x̄ − c| / (w/2)` for the content's mean `x̄`;
 //!    - support: `½ min(1, n / 3·min_points) + ½ min(1, depth / (L − m))`;
 //!    - approach: `g·(1 − z·up)/2 + (1 − g)·(1 + z·r̂)/2` with `r̂` the ray
@@ -1575,6 +1580,46 @@ impl Prepared {
         {
             return Err(Rejection::FingerOccluded);
         }
+        // an unseen jaw at a box's edge (every normal turned more than 70°
+        // from it), the hand closing level: the pad pushes on the hidden,
+        // vertical face under the edge, at the angle `hidden_faces` finds
+        // (last, as the dearest test: a pass over the slab)
+        let edge_like = |j: &JawPatch| !j.observed() && j.best_out <= ROUND_COS;
+        let need = [edge_like(&jaws[0]), edge_like(&jaws[1])];
+        let up_h = Vector3::new(
+            s.intent.up.dot(&x),
+            s.intent.up.dot(&y),
+            s.intent.up.dot(&z),
+        );
+        let antipodal = if (need[0] || need[1]) && up_h.x.abs() <= 0.5 {
+            let content = Content {
+                c,
+                half,
+                b,
+                m,
+                l,
+                fw,
+                n_work,
+            };
+            let ext = [plo, phi];
+            antipodal
+                * hidden_faces(
+                    slab,
+                    &self.normals,
+                    &content,
+                    need,
+                    ext,
+                    band,
+                    &up_h,
+                    s.intent.up,
+                    &q_of,
+                )
+        } else {
+            antipodal
+        };
+        if antipodal < cfg.min_antipodal {
+            return Err(Rejection::WouldSlip);
+        }
         // the visibility term is 1 here (an upper bound); the best
         // candidates get theirs once all are ranked (`detect_grasps`)
         let visibility = 1.0;
@@ -1587,6 +1632,95 @@ impl Prepared {
         grasp.score = quality;
         Ok(Candidate { grasp, quality })
     }
+}
+
+/// The hand at the final placement, for a pass over the content.
+struct Content {
+    c: f32,
+    half: f32,
+    b: f32,
+    m: f32,
+    l: f32,
+    fw: f32,
+    n_work: u32,
+}
+
+/// How well the pads would push on the hidden faces under the box edges met
+/// by the unseen jaws `need` (0 for a pinch across a corner, 1 square on, or
+/// where nothing says), the hand closing level: the hidden face under an
+/// edge stands on the support, so it is vertical and holds the edge line;
+/// its normal, level and square to the edge, meets the closing axis at the
+/// angle the pad would push on it, scored by `q_of` (a pinch across a
+/// corner pushes on two faces at 45° or more, and slips). Only a flat, level
+/// top seen up to the edge counts (the normals of the jaw's band, within
+/// `band` of its extreme `ext`, agree and face `up`: a round bar's turn
+/// across it). The edge is the line through the content's outermost point
+/// in each of `EDGE_BINS` strips across the pad. `up_h` is `up` in the hand
+/// frame.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn hidden_faces(
+    slab: &[SlabPoint],
+    normals: &[Vector3<f32>],
+    h: &Content,
+    need: [bool; 2],
+    ext: [f32; 2],
+    band: f32,
+    up_h: &Vector3<f32>,
+    up: Vector3<f32>,
+    q_of: &dyn Fn(f32) -> f32,
+) -> f32 {
+    let mut outline: [[Option<Point3<f32>>; EDGE_BINS]; 2] = [[None; EDGE_BINS]; 2];
+    let mut top = [Vector3::zeros(); 2];
+    let mut n_band = [0usize; 2];
+    let between = |q: &&SlabPoint| {
+        q.idx < h.n_work
+            && q.y.abs() <= h.fw
+            && (q.x - h.c).abs() < h.half - h.m
+            && q.z > h.b + h.m
+            && q.z <= h.b + h.l
+    };
+    for q in slab.iter().filter(between) {
+        let bin = (((q.y + h.fw) / (2.0 * h.fw)) * EDGE_BINS as f32).floor();
+        let bin = (bin.max(0.0) as usize).min(EDGE_BINS - 1);
+        for k in 0..2 {
+            if !need[k] {
+                continue;
+            }
+            let sign = if k == 0 { -1.0f32 } else { 1.0 };
+            if sign * (ext[k] - q.x) <= band
+                && let Some(u) = normals[q.idx as usize].try_normalize(1e-6)
+            {
+                top[k] += u;
+                n_band[k] += 1;
+            }
+            let slot = &mut outline[k][bin];
+            if slot.is_none_or(|o| sign * q.x > sign * o.x) {
+                *slot = Some(Point3::new(q.x, q.y, q.z));
+            }
+        }
+    }
+    let face = |k: usize| {
+        let top = top[k] / n_band[k].max(1) as f32;
+        if !need[k] || top.norm() < EDGE_TOP.0 || top.normalize().dot(&up) < EDGE_TOP.1 {
+            return 1.0;
+        }
+        let line: Vec<Point3<f32>> = outline[k].iter().flatten().copied().collect();
+        let (ylo, yhi) = line
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.y), hi.max(p.y))
+            });
+        if line.len() < 3 || yhi - ylo < EDGE_MIN_LENGTH_M {
+            return 1.0;
+        }
+        let d = principal_axis(line.into_iter());
+        match d.cross(up_h).try_normalize(1e-6) {
+            Some(nf) if d.dot(up_h).abs() <= 0.5 => q_of(nf.x.abs()),
+            _ => 1.0,
+        }
+    };
+    face(0).min(face(1))
 }
 
 /// The bounding box of `points` widened by `by` on every side.
@@ -1752,6 +1886,18 @@ const UNSEEN_TURN: (f32, f32) = (-0.1, 0.1);
 /// Contact normals turned further than this (cosine) from a jaw are
 /// taken for the flank of an edge, not of a round surface (70°).
 const ROUND_COS: f32 = 0.34;
+
+/// Shortest run across the pad of an unseen jaw's band that gives its edge
+/// line, and the strips across the pad that trace it.
+const EDGE_MIN_LENGTH_M: f32 = 0.008;
+const EDGE_BINS: usize = 5;
+
+/// Least agreement of an edge band's normals (mean resultant length: about
+/// 11° of spread), and least cosine of their mean with `up` (14°), for a
+/// flat, level top seen up to a box's edge (a round bar's normals turn
+/// across the band: a mug's handle seen from above gave 0.95–0.98 and
+/// 0.91–0.93, a hammer's head 0.99 and 0.99–1).
+const EDGE_TOP: (f32, f32) = (0.98, 0.97);
 
 /// Share of the pad's width a contact patch spans below which it is a
 /// corner (score 0), and above which a face or rod (score 1).
@@ -1969,7 +2115,75 @@ fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
 
 #[cfg(test)]
 mod tests {
-    use super::{SlabPoint, lanes_min, run_around, run_by_sorting};
+    use super::{
+        AntipodalConfig, Content, SlabPoint, hidden_faces, lanes_min, run_around, run_by_sorting,
+    };
+    use nalgebra::Vector3;
+
+    /// A box's flat top seen from above up to its edge under the right pad
+    /// (hand frame: closing `x`, pad width `y`, approach `z` straight down):
+    /// with the edge square to the closing axis the pad pushes square on the
+    /// hidden face below it; across a corner (the edge running at 48° to the
+    /// closing axis) it would push at 42° and slip; a top whose normals do
+    /// not face up (a round bar) says nothing.
+    #[test]
+    fn a_pad_on_a_hidden_face_under_a_seen_edge() {
+        let cfg = AntipodalConfig::default();
+        let fric = cfg.friction_coef.atan();
+        let full = (fric - cfg.friction_margin_deg.to_radians()).max(0.0);
+        let zero_at = fric + cfg.friction_falloff_deg.to_radians();
+        let q_of = |cos: f32| {
+            let ang = cos.clamp(-1.0, 1.0).acos();
+            (1.0 - (ang - full) / (zero_at - full).max(1e-3)).clamp(0.0, 1.0)
+        };
+        let hand = Content {
+            c: 0.0,
+            half: 0.03,
+            b: -0.02,
+            m: 0.0015,
+            l: 0.05,
+            fw: 0.01,
+            n_work: 10_000,
+        };
+        // the top face: x from −0.02 to the edge, on a 1 mm grid
+        let top = |edge_x: &dyn Fn(f32) -> f32| -> Vec<SlabPoint> {
+            let mut pts = Vec::new();
+            for i in 0..=20 {
+                let y = -0.01 + 0.001 * i as f32;
+                for j in 0..60 {
+                    let x = -0.02 + 0.001 * j as f32;
+                    if x <= edge_x(y) {
+                        let idx = pts.len() as u32;
+                        pts.push(SlabPoint { x, y, z: 0.0, idx });
+                    }
+                }
+            }
+            pts
+        };
+        let (up, up_h) = (Vector3::z(), Vector3::new(0.0, 0.0, -1.0));
+        let face = |slab: &[SlabPoint], normal: Vector3<f32>| {
+            let normals = vec![normal; slab.len()];
+            let phi = slab.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.x));
+            let ext = [-0.02, phi];
+            hidden_faces(
+                slab,
+                &normals,
+                &hand,
+                [false, true],
+                ext,
+                0.006,
+                &up_h,
+                up,
+                &q_of,
+            )
+        };
+        let square = top(&|_| 0.02);
+        assert!((face(&square, up) - 1.0).abs() < 1e-6);
+        let corner = top(&|y| 0.015 + 0.9 * y);
+        assert_eq!(face(&corner, up), 0.0);
+        let tilted = Vector3::new(0.5, 0.0, 0.866);
+        assert_eq!(face(&corner, tilted), 1.0);
+    }
 
     #[test]
     fn a_run_stops_at_a_gap_a_finger_fits_in() {
