@@ -1705,16 +1705,29 @@ fn hidden_faces(
         if !need[k] || top.norm() < EDGE_TOP.0 || top.normalize().dot(&up) < EDGE_TOP.1 {
             return 1.0;
         }
-        let line: Vec<Point3<f32>> = outline[k].iter().flatten().copied().collect();
-        let (ylo, yhi) = line
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p.y), hi.max(p.y))
-            });
-        if line.len() < 3 || yhi - ylo < EDGE_MIN_LENGTH_M {
+        // the edge line: x and z fitted on y (least squares) over the
+        // strips' outermost points, spread at least `EDGE_MIN_LENGTH_M`
+        let (mut n, mut sy, mut sx, mut sz, mut syy, mut sxy, mut szy) =
+            (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        let (mut ylo, mut yhi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for p in outline[k].iter().flatten() {
+            n += 1.0;
+            sy += p.y;
+            sx += p.x;
+            sz += p.z;
+            syy += p.y * p.y;
+            sxy += p.x * p.y;
+            szy += p.z * p.y;
+            ylo = ylo.min(p.y);
+            yhi = yhi.max(p.y);
+        }
+        let var = syy - sy * sy / n.max(1.0);
+        if n < 3.0 || yhi - ylo < EDGE_MIN_LENGTH_M || var <= 0.0 {
             return 1.0;
         }
-        let d = principal_axis(line.into_iter());
+        let slope_x = (sxy - sx * sy / n) / var;
+        let slope_z = (szy - sz * sy / n) / var;
+        let d = Vector3::new(slope_x, 1.0, slope_z).normalize();
         match d.cross(up_h).try_normalize(1e-6) {
             Some(nf) if d.dot(up_h).abs() <= 0.5 => q_of(nf.x.abs()),
             _ => 1.0,
