@@ -1504,13 +1504,7 @@ impl Prepared {
         let line = (x * d.x + y * d.y + z * d.z)
             .try_normalize(1e-6)
             .unwrap_or(x);
-        let fric = cfg.friction_coef.atan();
-        let full = (fric - cfg.friction_margin_deg.to_radians()).max(0.0);
-        let zero_at = fric + cfg.friction_falloff_deg.to_radians();
-        let q_of = |cos: f32| {
-            let ang = cos.clamp(-1.0, 1.0).acos();
-            (1.0 - (ang - full) / (zero_at - full).max(1e-3)).clamp(0.0, 1.0)
-        };
+        let q_of = friction_score(cfg);
         // a patch across an edge or corner (normals of two faces) is no
         // contact to rely on: the pad would sit on the edge
         let (r0, r1) = CORNER_AGREEMENT;
@@ -1631,6 +1625,19 @@ impl Prepared {
             / (wts.antipodal + wts.centring + wts.support + wts.approach + wts.visibility);
         grasp.score = quality;
         Ok(Candidate { grasp, quality })
+    }
+}
+
+/// The score of a contact whose normal makes a cosine `cos` with the
+/// contact line: 1 up to `atan μ − friction_margin_deg`, falling linearly to
+/// 0 at `atan μ + friction_falloff_deg`.
+fn friction_score(cfg: &AntipodalConfig) -> impl Fn(f32) -> f32 + use<> {
+    let fric = cfg.friction_coef.atan();
+    let full = (fric - cfg.friction_margin_deg.to_radians()).max(0.0);
+    let zero_at = fric + cfg.friction_falloff_deg.to_radians();
+    move |cos: f32| {
+        let ang = cos.clamp(-1.0, 1.0).acos();
+        (1.0 - (ang - full) / (zero_at - full).max(1e-3)).clamp(0.0, 1.0)
     }
 }
 
@@ -2129,7 +2136,8 @@ fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
 #[cfg(test)]
 mod tests {
     use super::{
-        AntipodalConfig, Content, SlabPoint, hidden_faces, lanes_min, run_around, run_by_sorting,
+        AntipodalConfig, Content, SlabPoint, friction_score, hidden_faces, lanes_min, run_around,
+        run_by_sorting,
     };
     use nalgebra::Vector3;
 
@@ -2141,14 +2149,7 @@ mod tests {
     /// not face up (a round bar) says nothing.
     #[test]
     fn a_pad_on_a_hidden_face_under_a_seen_edge() {
-        let cfg = AntipodalConfig::default();
-        let fric = cfg.friction_coef.atan();
-        let full = (fric - cfg.friction_margin_deg.to_radians()).max(0.0);
-        let zero_at = fric + cfg.friction_falloff_deg.to_radians();
-        let q_of = |cos: f32| {
-            let ang = cos.clamp(-1.0, 1.0).acos();
-            (1.0 - (ang - full) / (zero_at - full).max(1e-3)).clamp(0.0, 1.0)
-        };
+        let q_of = friction_score(&AntipodalConfig::default());
         let hand = Content {
             c: 0.0,
             half: 0.03,
