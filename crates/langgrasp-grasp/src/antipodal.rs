@@ -1661,9 +1661,9 @@ struct Content {
 /// corner pushes on two faces at 45° or more, and slips). Only a flat, level
 /// top seen up to the edge counts (the normals of the jaw's band, within
 /// `band` of its extreme `ext`, agree and face `up`: a round bar's turn
-/// across it). The edge is the line through the content's outermost point
-/// in each of `EDGE_BINS` strips across the pad. `up_h` is `up` in the hand
-/// frame.
+/// across it). The edge is the line fitted (least squares, `x` and `z` on
+/// `y`) through the content's outermost point in each of `EDGE_BINS` strips
+/// across the pad. `up_h` is `up` in the hand frame.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn hidden_faces(
