@@ -29,12 +29,17 @@ fn hammer(u0: u32, v0: u32, thick_px: u32) -> (Mask, Mask, Mask) {
 /// the hammer's handle.
 fn one_hammer(thick_px: u32) -> (RgbdFrame, Mask) {
     let (whole, handle, head) = hammer(10, 25, thick_px);
-    let frame = frame_with(&[Obj {
+    let frame = frame_with(&[hammer_obj(whole, handle.clone(), head)]);
+    (frame, handle)
+}
+
+/// A hammer for [`frame_with`]: its pixels, handle and head.
+fn hammer_obj(whole: Mask, handle: Mask, head: Mask) -> Obj {
+    Obj {
         label: "hammer",
         mask: whole,
-        parts: vec![("handle", handle.clone()), ("head", head)],
-    }]);
-    (frame, handle)
+        parts: vec![("handle", handle), ("head", head)],
+    }
 }
 
 /// A frame of `hammer(10, 25, 8)` and a roll of tape seen as `tape` (in
@@ -43,11 +48,7 @@ fn one_hammer(thick_px: u32) -> (RgbdFrame, Mask) {
 fn hammer_and_tape(tape: Mask) -> (RgbdFrame, Mask) {
     let (whole, handle, head) = hammer(10, 25, 8);
     let frame = frame_with(&[
-        Obj {
-            label: "hammer",
-            mask: whole,
-            parts: vec![("handle", handle.clone()), ("head", head)],
-        },
+        hammer_obj(whole, handle.clone(), head),
         Obj {
             label: "tape",
             mask: tape,
@@ -142,11 +143,7 @@ fn without_every_other_part_there_is_no_answer() {
     let thin_head = rect(W, H, 70, 22, 100, 32);
     let mut whole2 = whole.clone();
     whole2.union_with(&thin_head).unwrap();
-    let frame = frame_with(&[Obj {
-        label: "hammer",
-        mask: whole2.clone(),
-        parts: vec![("handle", handle), ("head", thin_head)],
-    }]);
+    let frame = frame_with(&[hammer_obj(whole2.clone(), handle, thin_head)]);
     let seg = PartByExclusion::new(misses_thin_parts(), ExclusionConfig::default());
     assert!(seg.segment(&frame, &handle_query()).unwrap().is_empty());
     let fallback = PartFallback::new(PartByExclusion::new(
@@ -177,16 +174,8 @@ fn each_instance_loses_only_its_own_other_parts() {
     let (w1, h1, k1) = hammer(10, 15, 8);
     let (w2, h2, k2) = hammer(5, 45, 8);
     let frame = frame_with(&[
-        Obj {
-            label: "hammer",
-            mask: w1,
-            parts: vec![("handle", h1.clone()), ("head", k1)],
-        },
-        Obj {
-            label: "hammer",
-            mask: w2,
-            parts: vec![("handle", h2.clone()), ("head", k2)],
-        },
+        hammer_obj(w1, h1.clone(), k1),
+        hammer_obj(w2, h2.clone(), k2),
     ]);
     let seg = PartByExclusion::new(misses_thin_parts(), ExclusionConfig::default());
     let got = seg.segment(&frame, &handle_query()).unwrap();
@@ -200,11 +189,7 @@ fn each_instance_loses_only_its_own_other_parts() {
 #[test]
 fn found_parts_whole_objects_and_unknown_objects_pass_through() {
     let (whole, handle, head) = hammer(10, 25, 8);
-    let frame = frame_with(&[Obj {
-        label: "hammer",
-        mask: whole.clone(),
-        parts: vec![("handle", handle.clone()), ("head", head)],
-    }]);
+    let frame = frame_with(&[hammer_obj(whole.clone(), handle.clone(), head)]);
     let seg = PartByExclusion::new(SimSegmenter::new(), ExclusionConfig::default());
     // found: the segmenter's own mask
     assert_eq!(
