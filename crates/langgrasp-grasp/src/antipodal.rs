@@ -181,7 +181,7 @@ use crate::select::TaskConfig;
 use crate::support::Support;
 use kiddo::SquaredEuclidean;
 use langgrasp_core::{Error, Grasp, GraspDetector, GraspIntent, Gripper, Localization, PointCloud};
-use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use nalgebra::{Point3, Vector3};
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -2034,11 +2034,6 @@ fn support_points(s: &Support, points: &[Point3<f32>], voxel_m: f32) -> Vec<bool
         .collect()
 }
 
-fn centroid(points: &[Point3<f32>]) -> Point3<f32> {
-    let s = points.iter().fold(Vector3::zeros(), |s, p| s + p.coords);
-    Point3::from(s / points.len().max(1) as f32)
-}
-
 /// The run of values around `x0` with no gap of `gap` or more between
 /// neighbours in sorted order: `(lo, hi)`, empty (`lo > hi`) when `xs` is.
 /// The least value at or above `x0` (else the greatest) seeds the run.
@@ -2106,30 +2101,45 @@ fn run_by_sorting(xs: &[f32], x0: f32, gap: f32) -> (f32, f32) {
     (s[i], s[j])
 }
 
-/// The direction of largest spread of a point set (unit; `x` when degenerate).
+/// The direction of largest spread of a point set (unit; `x` for fewer
+/// than three points or no spread): the eigenvector of the largest
+/// eigenvalue of the covariance `C = Σ dᵢdᵢᵀ/m − d̄d̄ᵀ`, found as the smallest
+/// one of `−C` in closed form ([`langgrasp_pcl::normals::smallest_eigenvector`];
+/// an iterative decomposition here cost about 5 % of a detection). The
+/// sums are taken in one pass over the points, which are offsets of at
+/// most a hand's opening, so `f32` loses nothing that matters; the
+/// covariance is formed in `f64`.
 fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
-    let pts: Vec<Point3<f32>> = points.collect();
-    if pts.len() < 3 {
+    let (mut s, mut o, mut m) = ([0f32; 3], [0f32; 6], 0u32);
+    for d in points {
+        s[0] += d.x;
+        s[1] += d.y;
+        s[2] += d.z;
+        o[0] += d.x * d.x;
+        o[1] += d.x * d.y;
+        o[2] += d.x * d.z;
+        o[3] += d.y * d.y;
+        o[4] += d.y * d.z;
+        o[5] += d.z * d.z;
+        m += 1;
+    }
+    if m < 3 {
         return Vector3::x();
     }
-    let c = centroid(&pts);
-    let mut cov = Matrix3::zeros();
-    for p in &pts {
-        let d = p - c;
-        cov += d * d.transpose();
-    }
-    let eig = SymmetricEigen::new(cov);
-    let (mut best, mut bv) = (0, f32::NEG_INFINITY);
-    for (k, &v) in eig.eigenvalues.iter().enumerate() {
-        if v > bv {
-            bv = v;
-            best = k;
-        }
-    }
-    eig.eigenvectors
-        .column(best)
-        .into_owned()
-        .try_normalize(1e-9)
+    let inv = 1.0 / f64::from(m);
+    let mean = s.map(|v| f64::from(v) * inv);
+    let e = |k: usize, a: usize, b: usize| mean[a] * mean[b] - f64::from(o[k]) * inv;
+    let neg_cov = [
+        e(0, 0, 0),
+        e(1, 0, 1),
+        e(2, 0, 2),
+        e(3, 1, 1),
+        e(4, 1, 2),
+        e(5, 2, 2),
+    ];
+    langgrasp_pcl::normals::smallest_eigenvector(neg_cov)
+        .map(|v| Vector3::new(v.x as f32, v.y as f32, v.z as f32))
+        .and_then(|v| v.try_normalize(1e-6))
         .unwrap_or(Vector3::x())
 }
 

@@ -324,8 +324,18 @@ pub(crate) fn pca_normal(
 /// cross products of that matrix's rows. When the two smallest eigenvalues
 /// are too close for that to be well conditioned (a neighbourhood spread
 /// along a line, or isotropic), nalgebra's iterative `SymmetricEigen` decides
-/// instead. `None` for a non-finite or zero matrix.
-pub(crate) fn smallest_eigenvector(m: [f64; 6]) -> Option<Vector3<f64>> {
+/// instead. `None` for a non-finite or zero matrix. (The largest
+/// eigenvalue's eigenvector is the smallest one of `−A`.)
+///
+/// ```
+/// use langgrasp_pcl::normals::smallest_eigenvector;
+/// // eigenvalues 3 (along x), 1 (y) and 0.5 (z)
+/// let n = smallest_eigenvector([3.0, 0.0, 0.0, 1.0, 0.0, 0.5]).unwrap();
+/// assert!((n.z.abs() - 1.0).abs() < 1e-12);
+/// let a = smallest_eigenvector([-3.0, 0.0, 0.0, -1.0, 0.0, -0.5]).unwrap();
+/// assert!((a.x.abs() - 1.0).abs() < 1e-12);
+/// ```
+pub fn smallest_eigenvector(m: [f64; 6]) -> Option<Vector3<f64>> {
     let scale = m.iter().fold(0f64, |a, v| a.max(v.abs()));
     if !(m.iter().all(|v| v.is_finite()) && scale.is_finite() && scale > 0.0) {
         return None;
