@@ -76,6 +76,14 @@ fn print_event(e: &PipelineEvent) {
             eprintln!("    grasps: {count} collision-free")
         }
         PipelineEvent::ArmCommand { command, .. } => eprintln!("    arm: {command}"),
+        PipelineEvent::TurnedForPart {
+            object,
+            part,
+            yaw_deg,
+            ..
+        } => eprintln!(
+            "    the {part} was not in view: turned the {object} by {yaw_deg:.0}° to look again"
+        ),
         _ => {}
     }
 }

@@ -37,3 +37,59 @@ fn a_roll_of_tape_behind_a_mug_is_pinched_across_its_wall() {
         );
     }
 }
+
+/// A mug on a cabinet shelf with its handle turned to the back wall,
+/// hidden behind its own body (the public benchmark's `cabinet-simple-05`,
+/// "pick up the mug by the handle", at the seed its first trial draws).
+/// The pipeline picks the mug up, sets it down turned round where it
+/// stood, looks again and grasps the handle; with the turn switched off
+/// the whole mug is grasped instead, and the simulator's judge refuses
+/// that as the wrong part.
+#[test]
+fn a_mug_with_its_handle_out_of_view_is_turned_round_to_find_it() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"pick up the mug by the handle","steps":[
+        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}}]}"#,
+    )
+    .unwrap();
+    let spec = SceneSpec::with_objects(
+        SceneKind::Cabinet,
+        14,
+        ["pen", "scissors", "sponge", "mug", "apple", "vase", "mouse"],
+    );
+    let turns = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let seen = turns.clone();
+    let observer = move |e: &langgrasp_core::PipelineEvent| {
+        if let langgrasp_core::PipelineEvent::TurnedForPart { yaw_deg, .. } = e {
+            seen.lock().unwrap().push(*yaw_deg);
+        }
+    };
+    let session = SimSession::with_observer(
+        &Config::default(),
+        &spec,
+        SimSession::offline_parser(),
+        Some(Box::new(observer)),
+    )
+    .unwrap();
+    let report = session.execute(&plan).unwrap();
+    assert!(report.success(), "{:?}", report.steps[0].outcome);
+    let turns = turns.lock().unwrap().clone();
+    assert_eq!(turns.len(), 1, "{turns:?}");
+    assert!(turns[0].abs() >= 89.0, "{turns:?}");
+    // set down once (the turn), then held by the handle
+    let events = session.world.events();
+    let placed = events
+        .iter()
+        .filter(|e| matches!(e, langgrasp::sim::WorldEvent::Placed(p) if p.object == "mug"))
+        .count();
+    assert_eq!(placed, 1);
+    assert!(events.iter().any(|e| matches!(e,
+        langgrasp::sim::WorldEvent::Grasped { object, part, .. } if object == "mug" && part == "handle")));
+
+    let mut config = Config::default();
+    config.pipeline.turn_for_hidden_part = false;
+    let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
+    let report = session.execute(&plan).unwrap();
+    let failure = report.steps[0].failure().expect("grasped without the turn");
+    assert!(failure.to_string().contains("wrong part"), "{failure}");
+}

@@ -79,6 +79,13 @@ pub struct PipelineConfig {
     /// slipped, missed or on the wrong part is retried with the next-ranked
     /// safe grasp (collisions are never retried).
     pub max_grasp_attempts: usize,
+    /// When a grasp step names a part that is not in view (a mug's handle
+    /// turned away from the camera, or hidden behind its own body), first
+    /// pick the whole object up, set it down where it stood turned half a
+    /// turn (or a quarter, whichever the seen space leaves room for) about
+    /// the vertical, and look again; once per step. Off, or when no turn
+    /// fits, the step goes on with `part_fallback`.
+    pub turn_for_hidden_part: bool,
 }
 
 impl Default for PipelineConfig {
@@ -93,6 +100,7 @@ impl Default for PipelineConfig {
             places: PlaceTargets::default(),
             part_fallback: true,
             max_grasp_attempts: 3,
+            turn_for_hidden_part: true,
         }
     }
 }
@@ -142,6 +150,18 @@ pub enum PipelineEvent {
         step: u32,
         /// Grasps found.
         count: usize,
+    },
+    /// The part asked for was not in view: the object was picked up and
+    /// set down turned about the vertical, to look at it again.
+    TurnedForPart {
+        /// Step number.
+        step: u32,
+        /// The object turned.
+        object: String,
+        /// The part looked for.
+        part: String,
+        /// The turn, degrees counter-clockwise seen from above.
+        yaw_deg: f32,
     },
     /// A command is being sent to the arm.
     ArmCommand {
@@ -635,15 +655,42 @@ impl LangGrasp {
         camera: &dyn FrameSource,
         held: &mut Option<Held>,
     ) -> std::result::Result<StepResult, StepFailure> {
-        let frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
-        let det = self.locate(step.step, &frame, &step.target)?;
-        let cam_to_world = frame.camera_to_world;
-        let world_to_cam = cam_to_world.inverse();
+        let mut frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+        let mut det = self.locate(step.step, &frame, &step.target)?;
+        if det.segment.part_fallback
+            && step.target.part.is_some()
+            && self.config.turn_for_hidden_part
+            && self.turn_for_part(step, &frame, &det, held)?
+        {
+            // a fresh look at the turned object (once: if the part is still
+            // not in view, the whole object is grasped)
+            frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+            det = self.locate(step.step, &frame, &step.target)?;
+        }
         let purpose = match next.map(|s| s.action) {
             Some(Action::Handover) => GraspPurpose::Handover,
             Some(Action::Place) => GraspPurpose::Place,
             _ => GraspPurpose::Pick,
         };
+        let part = step.target.part.clone();
+        self.grasp_seen(step, part, purpose, frame, det, held)
+    }
+
+    /// Detects grasps on what `det` found in `frame`, executes the best safe
+    /// one (retrying the next ones after a slip) and holds the item. The
+    /// arm is told the grasp is meant for `part` (`None`: anywhere on the
+    /// object).
+    fn grasp_seen(
+        &self,
+        step: &Step,
+        part: Option<String>,
+        purpose: GraspPurpose,
+        frame: RgbdFrame,
+        det: Detection,
+        held: &mut Option<Held>,
+    ) -> std::result::Result<StepResult, StepFailure> {
+        let cam_to_world = frame.camera_to_world;
+        let world_to_cam = cam_to_world.inverse();
         let user = Point3::from(self.config.places.user_m);
         let intent = GraspIntent {
             object: step.target.object.clone(),
@@ -680,7 +727,7 @@ impl LangGrasp {
         }
         let target = GraspTarget {
             object: step.target.object.clone(),
-            part: step.target.part.clone(),
+            part,
         };
         for g in &mut grasps {
             g.target = Some(target.clone());
@@ -782,6 +829,90 @@ impl LangGrasp {
             arm_pose: Some(grasp_world.pose),
             arm: Some(report),
         })
+    }
+
+    /// The part asked for in `step` is not in view in `frame`, where `det`
+    /// found the whole object: picks the object up and sets it down where
+    /// it stood, turned about the vertical through its centre by one of
+    /// [`TURN_YAWS`](crate::placing::TURN_YAWS) (the item and the gripper
+    /// kept above what is seen around it, the item allowed to shift by
+    /// [`TURN_SHIFT_M`]), or put back as it was when no turn fits. `true`
+    /// when the object was moved (the frame is then out of date); a failed
+    /// grasp or release fails the step.
+    fn turn_for_part(
+        &self,
+        step: &Step,
+        frame: &RgbdFrame,
+        det: &Detection,
+        held: &mut Option<Held>,
+    ) -> std::result::Result<bool, StepFailure> {
+        // whether a turn fits depends on where the gripper holds the item:
+        // the grasp comes first
+        let mut whole = det.clone();
+        whole.segment.part_fallback = true;
+        // (anywhere on it: this grasp only moves it)
+        self.grasp_seen(step, None, GraspPurpose::Place, frame.clone(), whole, held)?;
+        let Some(h) = held.clone() else {
+            return Ok(false);
+        };
+        let planned = h.shape.as_ref().and_then(|shape| {
+            // the space seen around the item, less the item itself
+            let mut around = frame.clone();
+            erase_item(&mut around, shape);
+            let spot = Point3::new(shape.centre.x, shape.centre.y, shape.bottom_z);
+            let area = PlaceArea::around(&spot, TURN_SHIFT_M)
+                .on_surface(SURFACE_MAX_RISE_M)
+                .turned_by(&crate::placing::TURN_YAWS);
+            // the part not in view is behind what was seen, within the
+            // item's catalogue length: it swings round with the turn
+            let eye = frame.camera_to_world.translation.vector.xy();
+            let away = (shape.centre.coords - eye).try_normalize(1e-6);
+            let length_m =
+                crate::catalog::object(&step.target.object).map(|o| o.size_m[0].max(o.size_m[1]));
+            let mut whole = h.clone();
+            if let (Some(away), Some(l)) = (away, length_m) {
+                whole.shape = Some(shape.clone().hidden_behind(away, l));
+            }
+            plan_release_on(
+                &whole,
+                &around,
+                &area,
+                self.config.place_clearance_m,
+                &self.gripper,
+                &self.placed_items(),
+            )
+        });
+        let clearance = Translation3::new(0.0, 0.0, self.config.place_clearance_m);
+        let pose = planned.unwrap_or(clearance * h.grasp_world.pose);
+        let cmd = ArmCommand::Place {
+            pose,
+            depth_m: h.grasp_world.depth_m,
+            motion: self.config.motion,
+        };
+        self.config
+            .workspace
+            .check_command(&cmd)
+            .and_then(|_| self.arm.workspace().check_command(&cmd))
+            .map_err(|v| fail(Stage::Safety, Error::Safety(v)))?;
+        self.emit(PipelineEvent::ArmCommand {
+            step: step.step,
+            command: cmd.name(),
+        });
+        self.arm.execute(&cmd).map_err(|e| match e {
+            Error::Safety(_) => fail(Stage::Safety, e),
+            other => fail(Stage::Arm, other),
+        })?;
+        *held = None;
+        if planned.is_some() {
+            let turn = pose.rotation * h.grasp_world.pose.rotation.inverse();
+            self.emit(PipelineEvent::TurnedForPart {
+                step: step.step,
+                object: step.target.object.clone(),
+                part: step.target.part.clone().unwrap_or_default(),
+                yaw_deg: turn.euler_angles().2.to_degrees(),
+            });
+        }
+        Ok(true)
     }
 
     /// How far to lift after grasp `gw` (world frame): `lift_m`, or less
@@ -1233,6 +1364,13 @@ const MIN_LIFT_M: f32 = 0.005;
 const LIFT_MARGIN_M: f32 = 0.01;
 /// Cell size of the release height map, metres.
 const PLACE_CELL_M: f32 = 0.01;
+/// How far an item turned round where it stands may shift to find room,
+/// metres.
+const TURN_SHIFT_M: f32 = 0.06;
+/// What of the item is left in the frame when its own points are erased:
+/// points up to this height above the surface it stands on (the surface
+/// around its foot), metres.
+const ERASE_ABOVE_M: f32 = 0.005;
 
 /// Raises `map` under every item this run put down to its top.
 fn stamp_placed(map: &mut HeightMap, placed: &[PlacedItem]) {
@@ -1301,6 +1439,55 @@ fn plan_release_on(
     tips.extend(gripper_samples(gripper, g).iter().map(|q| g.pose * q));
     plan_release(shape, &g.pose, &tips, area, &map, clearance_m, PLACE_CELL_M)
         .map(|r| r.gripper_pose)
+}
+
+/// Erases from `frame`'s depth the points of the item seen as `shape`:
+/// those over its footprint (on a [`PLACE_CELL_M`] grid, grown by one
+/// cell), more than [`ERASE_ABOVE_M`] above the surface it stands on and
+/// no higher than its top (with a cell to spare). What was behind it stays
+/// unseen.
+fn erase_item(frame: &mut RgbdFrame, shape: &crate::placing::ItemShape) {
+    let cell = PLACE_CELL_M;
+    let (lo, hi) = crate::placing::xy_bounds(shape.footprint.iter().copied());
+    let lo = Point2::from(lo) - Vector2::repeat(2.0 * cell);
+    let hi = Point2::from(hi) + Vector2::repeat(2.0 * cell);
+    if !(lo.x.is_finite() && lo.y.is_finite() && hi.x.is_finite() && hi.y.is_finite()) {
+        return;
+    }
+    let nx = (((hi.x - lo.x) / cell).ceil() as usize + 1).min(4096);
+    let ny = (((hi.y - lo.y) / cell).ceil() as usize + 1).min(4096);
+    let at = |p: &Point2<f32>| {
+        let (x, y) = (((p.x - lo.x) / cell).floor(), ((p.y - lo.y) / cell).floor());
+        (x >= 0.0 && y >= 0.0 && (x as usize) < nx && (y as usize) < ny)
+            .then(|| y as usize * nx + x as usize)
+    };
+    let mut on = vec![false; nx * ny];
+    for p in &shape.footprint {
+        if let Some(k) = at(p) {
+            let (x, y) = (k % nx, k / nx);
+            for yy in y.saturating_sub(1)..(y + 2).min(ny) {
+                for xx in x.saturating_sub(1)..(x + 2).min(nx) {
+                    on[yy * nx + xx] = true;
+                }
+            }
+        }
+    }
+    let (z_lo, z_hi) = (shape.bottom_z + ERASE_ABOVE_M, shape.top_z + cell);
+    let k = frame.intrinsics;
+    let to_world = frame.camera_to_world;
+    let depth = &mut frame.depth;
+    let scale = depth.scale_m_per_unit();
+    let w = depth.width() as usize;
+    for (i, raw) in depth.data_mut().iter_mut().enumerate() {
+        if *raw == 0 {
+            continue;
+        }
+        let (u, v) = ((i % w) as f32, (i / w) as f32);
+        let p = to_world * k.deproject(u, v, f32::from(*raw) * scale);
+        if p.z > z_lo && p.z <= z_hi && at(&p.xy()).is_some_and(|c| on[c]) {
+            *raw = 0;
+        }
+    }
 }
 
 /// Height of the surface under the object seen as `pts` (world frame).

@@ -40,7 +40,7 @@ use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2,
 const W_DIST: f32 = 0.3;
 /// Weight of the wrist turn in the cost (per radian).
 const W_YAW: f32 = 0.002;
-/// Yaws tried, radians.
+/// Yaws tried for an ordinary release, radians.
 const YAWS: [f32; 7] = [
     0.0,
     std::f32::consts::FRAC_PI_2,
@@ -49,6 +49,13 @@ const YAWS: [f32; 7] = [
     -std::f32::consts::FRAC_PI_4,
     3.0 * std::f32::consts::FRAC_PI_4,
     -3.0 * std::f32::consts::FRAC_PI_4,
+];
+/// Yaws tried to turn an item round where it stands (half a turn, or a
+/// quarter either way), so that the camera sees its other side, radians.
+pub(crate) const TURN_YAWS: [f32; 3] = [
+    std::f32::consts::PI,
+    std::f32::consts::FRAC_PI_2,
+    -std::f32::consts::FRAC_PI_2,
 ];
 /// How much higher an item may rest to keep clear of the keep-clear points
 /// (metres); past it the release that ignores them wins.
@@ -187,6 +194,41 @@ impl ItemShape {
         }
         self
     }
+
+    /// This shape, taken to go on behind what was seen, away from the
+    /// camera along the horizontal unit direction `away`, up to `length_m`
+    /// in all (a part hidden behind the item's own body, such as a mug's
+    /// handle turned to the wall): with the seen extent `[s₋, s₊]` along
+    /// `away` and the shortfall `d = length_m − (s₊ − s₋)`, the footprint
+    /// is joined by its copies shifted by `k·`[`REACH_STEP_M`]`·away` up to
+    /// `d`. Unchanged when nothing is short or `away` is not a unit vector.
+    pub fn hidden_behind(mut self, away: Vector2<f32>, length_m: f32) -> Self {
+        if self.footprint.is_empty() || !(length_m.is_finite() && (away.norm() - 1.0).abs() < 1e-3)
+        {
+            return self;
+        }
+        let (lo, hi) = self
+            .footprint
+            .iter()
+            .map(|p| (p - self.centre).dot(&away))
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), s| {
+                (l.min(s), h.max(s))
+            });
+        let short = length_m - (hi - lo);
+        if short.is_nan() || short <= REACH_STEP_M {
+            return self;
+        }
+        let seen = self.footprint.len();
+        let steps = (short / REACH_STEP_M).ceil() as usize;
+        for k in 1..=steps {
+            let shift = away * (k as f32 * REACH_STEP_M).min(short);
+            for i in 0..seen {
+                let p = self.footprint[i] + shift;
+                self.footprint.push(p);
+            }
+        }
+        self
+    }
 }
 
 /// The destination: a rectangle of the world's xy plane searched for the
@@ -217,6 +259,9 @@ pub(crate) struct PlaceArea {
     /// shelf: on it, not on what stands there or a board beside it);
     /// `None`: any height (a container, where items may lie on others).
     pub max_rise_m: Option<f32>,
+    /// Turns of the gripper about the vertical tried, radians, each costing
+    /// `W_YAW` per radian (all of [`YAWS`] unless set).
+    pub yaws: &'static [f32],
 }
 
 impl PlaceArea {
@@ -232,7 +277,14 @@ impl PlaceArea {
             keep_clear: Vec::new(),
             keep_clear_m: 0.0,
             max_rise_m: None,
+            yaws: &YAWS,
         }
+    }
+
+    /// This area, searched only with the gripper turned by one of `yaws`.
+    pub fn turned_by(mut self, yaws: &'static [f32]) -> Self {
+        self.yaws = yaws;
+        self
     }
 
     /// This area as a surface (a table, a shelf): the item rests at most
@@ -274,6 +326,7 @@ impl PlaceArea {
             keep_clear: Vec::new(),
             keep_clear_m: 0.0,
             max_rise_m: None,
+            yaws: &YAWS,
         })
     }
 
@@ -632,7 +685,7 @@ pub(crate) fn plan_release(
     // the best release of each pass
     let mut bests: [Option<GridRelease>; 2] = [None, None];
     for (&strict, best) in passes.iter().zip(&mut bests) {
-        for &yaw in &YAWS {
+        for &yaw in area.yaws {
             let rot = nalgebra::Rotation2::new(yaw);
             let rel: Vec<Vector2<f32>> = item
                 .footprint
@@ -810,6 +863,33 @@ mod tests {
         let block = ItemShape::from_points(&square_item(c, 0.03), Some(0.0)).unwrap();
         assert_eq!(block.clone().reaching(0.14), block);
         assert_eq!(seen.clone().reaching(f32::NAN), seen);
+    }
+
+    /// A 6 cm block seen from the −y side, whose catalogue length is 10 cm:
+    /// its footprint goes on 4 cm further in +y (away from the camera), no
+    /// wider and no nearer; seen whole, or with no sound direction, as it
+    /// was.
+    #[test]
+    fn an_item_goes_on_behind_what_was_seen() {
+        let c = Point2::new(0.3, 0.2);
+        let seen = ItemShape::from_points(&square_item(c, 0.03), Some(0.0)).unwrap();
+        let away = Vector2::y();
+        let deep = seen.clone().hidden_behind(away, 0.10);
+        let lo = |f: &[Point2<f32>], d: Vector2<f32>| {
+            f.iter()
+                .map(|p| p.coords.dot(&d))
+                .fold(f32::INFINITY, f32::min)
+        };
+        assert!((extent_along(&deep.footprint, away) - 0.10).abs() < 1e-3);
+        assert!((lo(&deep.footprint, away) - lo(&seen.footprint, away)).abs() < 1e-6);
+        assert!((extent_along(&deep.footprint, Vector2::x()) - 0.06).abs() < 1e-3);
+        assert_eq!(deep.centre, seen.centre);
+        assert_eq!(seen.clone().hidden_behind(away, 0.06), seen);
+        assert_eq!(
+            seen.clone().hidden_behind(Vector2::new(2.0, 0.0), 0.10),
+            seen
+        );
+        assert_eq!(seen.clone().hidden_behind(away, f32::NAN), seen);
     }
 
     fn square_item(c: Point2<f32>, half: f32) -> Vec<Point3<f32>> {
