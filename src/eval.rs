@@ -17,7 +17,7 @@ use langgrasp_core::{
 use langgrasp_llm::commonsense::CommonsenseParser;
 use langgrasp_llm::harness::{BenchCase, Level, run_dialogue, score_plan};
 use langgrasp_seg::{ErrorModel, SimSegmenter};
-use langgrasp_sim::{NoiseModel, SceneSpec, SimCamera, SimWorld, WorldEvent};
+use langgrasp_sim::{NoiseModel, PlaceRecord, SceneSpec, SimCamera, SimWorld, WorldEvent};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -502,29 +502,51 @@ fn e2e_trial(config: &Config, case: &BenchCase, seed: u64) -> Result<E2eTrial> {
     }
     trial.pcl = pcl_ok;
     trial.gpd = pcl_ok && gpd_ok;
-    // The world must end as the plan asked.
+    // The world must end as the plan asked: an item's place steps are its
+    // last placements, in order (an earlier one, such as the pipeline
+    // turning an item round to see a hidden part, was not where it ended).
     let events = session.world.events();
     let mut world_ok = true;
+    let placings = |obj: &str| -> Vec<&PlaceRecord> {
+        events
+            .iter()
+            .filter_map(|e| match e {
+                WorldEvent::Placed(p) if p.object == obj => Some(p),
+                _ => None,
+            })
+            .collect()
+    };
+    let place_steps = |obj: &str| {
+        plan.steps
+            .iter()
+            .filter(|s| s.action == Action::Place && s.target.object == obj)
+            .count()
+    };
+    let mut nth_place: std::collections::HashMap<&str, usize> = Default::default();
     for step in plan
         .steps
         .iter()
         .filter(|s| matches!(s.action, Action::Place | Action::Handover))
     {
         let obj = &step.target.object;
+        let own = placings(obj);
+        let record = (step.action == Action::Place).then(|| {
+            let k = nth_place.entry(obj.as_str()).or_default();
+            let n = place_steps(obj);
+            let at = (own.len() + *k).checked_sub(n);
+            *k += 1;
+            at.and_then(|i| own.get(i).copied())
+        });
+        let placed = |f: &dyn Fn(&PlaceRecord) -> bool| record.flatten().is_some_and(f);
         let ok = match (step.action, step.destination.as_ref().map(|d| d.name())) {
             (Action::Handover, _) => events
                 .iter()
                 .any(|e| matches!(e, WorldEvent::HandedOver(h) if &h.object == obj)),
-            (_, Some("table")) => events.iter().any(
-                |e| matches!(e, WorldEvent::Placed(p) if &p.object == obj && p.support == "table"),
-            ),
-            (_, Some("cabinet")) => events.iter().any(
-                |e| matches!(e, WorldEvent::Placed(p) if &p.object == obj && p.support == "shelf"),
-            ),
-            (_, Some(container)) => events.iter().any(|e| {
-                matches!(e, WorldEvent::Placed(p) if &p.object == obj
-                    && (p.inside.as_deref() == Some(container) || p.support == container))
-            }),
+            (_, Some("table")) => placed(&|p| p.support == "table"),
+            (_, Some("cabinet")) => placed(&|p| p.support == "shelf"),
+            (_, Some(container)) => {
+                placed(&|p| p.inside.as_deref() == Some(container) || p.support == container)
+            }
             _ => false,
         };
         if !ok {
