@@ -433,6 +433,8 @@ pub(crate) fn run(config: &Config, a: RunArgs) -> CliResult {
     let arm = Arc::new(RecordingArm::new(config.pipeline.workspace));
     let mut pc = config.pipeline.clone();
     pc.top_k = a.top_k.max(1);
+    // a recorded frame cannot show an object turned round
+    pc.turn_for_hidden_part = false;
     let lg = LangGrasp::builder()
         .parser(load_parser(a.llm.as_deref())?)
         .segmenter(config.segmenter.wrap(segmenter)?)

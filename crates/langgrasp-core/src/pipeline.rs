@@ -81,10 +81,11 @@ pub struct PipelineConfig {
     pub max_grasp_attempts: usize,
     /// When a grasp step names a part that is not in view (a mug's handle
     /// turned away from the camera, or hidden behind its own body), first
-    /// pick the whole object up, set it down where it stood turned half a
-    /// turn (or a quarter, whichever the seen space leaves room for) about
-    /// the vertical, and look again; once per step. Off, or when no turn
-    /// fits, the step goes on with `part_fallback`.
+    /// pick the whole object up, set it down near where it stood (within
+    /// 15 cm) turned a quarter, three eighths or half a turn about the
+    /// vertical, whichever the seen space leaves room for, and look again;
+    /// once per step. Off, or when no turn fits, the step goes on with
+    /// `part_fallback`.
     pub turn_for_hidden_part: bool,
 }
 
@@ -832,8 +833,8 @@ impl LangGrasp {
     }
 
     /// The part asked for in `step` is not in view in `frame`, where `det`
-    /// found the whole object: picks the object up and sets it down where
-    /// it stood, turned about the vertical through its centre by one of
+    /// found the whole object: picks the object up and sets it down near
+    /// where it stood, turned about the vertical through its centre by one of
     /// [`TURN_YAWS`](crate::placing::TURN_YAWS) (the item and the gripper
     /// kept above what is seen around it, the item allowed to shift by
     /// [`TURN_SHIFT_M`]), or put back as it was when no turn fits. `true`
@@ -880,6 +881,7 @@ impl LangGrasp {
                 self.config.place_clearance_m,
                 &self.gripper,
                 &self.placed_items(),
+                Some(shape),
             )
         });
         let clearance = Translation3::new(0.0, 0.0, self.config.place_clearance_m);
@@ -1248,6 +1250,7 @@ impl LangGrasp {
                         self.config.place_clearance_m,
                         &self.gripper,
                         &self.placed_items(),
+                        None,
                     )
                 });
                 let pose =
@@ -1333,6 +1336,9 @@ const HANDOVER_STANDOFF_STEP_M: f32 = 0.05;
 const HANDOVER_CLEARANCE_M: f32 = 0.02;
 
 /// Cells (of `PLACE_CELL_M`) over which what the camera saw standing is
+/// taken to go on into a blind spot beside it, for turning an item round.
+const TURN_BLIND_CELLS: usize = 3;
+/// Cells (of `PLACE_CELL_M`) over which what the camera saw standing is
 /// taken to go on into a blind spot beside it, for the handover check.
 const HANDOVER_BLIND_CELLS: usize = 8;
 
@@ -1364,9 +1370,10 @@ const MIN_LIFT_M: f32 = 0.005;
 const LIFT_MARGIN_M: f32 = 0.01;
 /// Cell size of the release height map, metres.
 const PLACE_CELL_M: f32 = 0.01;
-/// How far an item turned round where it stands may shift to find room,
-/// metres.
-const TURN_SHIFT_M: f32 = 0.06;
+/// How far an item turned round may shift from where it stood to find
+/// room, metres (the release cost grows with the distance: the nearest
+/// spot that fits wins).
+const TURN_SHIFT_M: f32 = 0.15;
 /// What of the item is left in the frame when its own points are erased:
 /// points up to this height above the surface it stands on (the surface
 /// around its foot), metres.
@@ -1409,6 +1416,7 @@ fn plan_release_on(
     clearance_m: f32,
     gripper: &Gripper,
     placed: &[PlacedItem],
+    standing: Option<&crate::placing::ItemShape>,
 ) -> Option<Isometry3<f32>> {
     let shape = h.shape.as_ref()?;
     let reach = shape
@@ -1428,6 +1436,13 @@ fn plan_release_on(
         PLACE_CELL_M,
     );
     stamp_placed(&mut map, placed);
+    if let Some(item) = standing {
+        // what stands next to a blind spot goes on into it (the item's
+        // own shadow, a neighbour's); where the item stands now, nothing
+        // else does
+        map.fill_unseen(TURN_BLIND_CELLS);
+        map.clear_inside(&item.outline());
+    }
     let g = &h.grasp_world;
     let half = 0.5 * g.width_m;
     let mut tips: Vec<Point3<f32>> = [-half, half]

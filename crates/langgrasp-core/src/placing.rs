@@ -50,10 +50,13 @@ const YAWS: [f32; 7] = [
     3.0 * std::f32::consts::FRAC_PI_4,
     -3.0 * std::f32::consts::FRAC_PI_4,
 ];
-/// Yaws tried to turn an item round where it stands (half a turn, or a
-/// quarter either way), so that the camera sees its other side, radians.
-pub(crate) const TURN_YAWS: [f32; 3] = [
+/// Yaws tried to turn an item round where it stands (half a turn, three
+/// eighths or a quarter either way), so that the camera sees its other
+/// side, radians.
+pub(crate) const TURN_YAWS: [f32; 5] = [
     std::f32::consts::PI,
+    3.0 * std::f32::consts::FRAC_PI_4,
+    -3.0 * std::f32::consts::FRAC_PI_4,
     std::f32::consts::FRAC_PI_2,
     -std::f32::consts::FRAC_PI_2,
 ];
@@ -193,6 +196,11 @@ impl ItemShape {
             }
         }
         self
+    }
+
+    /// The convex hull of the footprint, counter-clockwise.
+    pub fn outline(&self) -> Vec<Point2<f32>> {
+        convex_hull(&self.footprint)
     }
 
     /// This shape, taken to go on behind what was seen, away from the
@@ -540,6 +548,36 @@ impl HeightMap {
             .then(|| cy as usize * self.nx + cx as usize)
     }
 
+    /// Forgets what was seen over the convex, counter-clockwise `outline`:
+    /// every cell whose centre lies inside it reads `−∞` (nothing seen).
+    /// For the outline of an item standing there, which keeps everything
+    /// else out of it: the map's one-cell dilation grows a neighbour that
+    /// touches the item into the item's own cells. No-op for fewer than
+    /// three corners.
+    pub fn clear_inside(&mut self, outline: &[Point2<f32>]) {
+        if outline.len() < 3 {
+            return;
+        }
+        let inside = |c: &Point2<f32>| {
+            (0..outline.len()).all(|i| {
+                let (a, b) = (outline[i], outline[(i + 1) % outline.len()]);
+                (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x) >= 0.0
+            })
+        };
+        for y in 0..self.ny {
+            for x in 0..self.nx {
+                let c = self.origin
+                    + Vector2::new(
+                        (x as f32 + 0.5) * self.cell_m,
+                        (y as f32 + 0.5) * self.cell_m,
+                    );
+                if inside(&c) {
+                    self.max_z[y * self.nx + x] = f32::NEG_INFINITY;
+                }
+            }
+        }
+    }
+
     /// Highest seen point of the cell under `p` (`-∞` when none was seen or
     /// `p` is off the map).
     pub fn at(&self, p: &Point2<f32>) -> f32 {
@@ -814,6 +852,39 @@ mod tests {
             0.3,
             0.01,
         )
+    }
+
+    /// A 2 cm high block at x ∈ [0, 0.04] grows one cell into its
+    /// neighbour's square x ∈ [−0.06, 0] by the map's dilation; clearing
+    /// that square forgets it there, and nowhere else.
+    #[test]
+    fn clearing_an_items_own_outline_forgets_a_dilated_neighbour() {
+        let frame = frame_of(|x, y| {
+            if (0.0..0.04).contains(&x) && (-0.03..0.03).contains(&y) {
+                0.02
+            } else {
+                0.0
+            }
+        });
+        let mut map = map_of(&frame);
+        let inside = Point2::new(-0.005, 0.0);
+        let block = Point2::new(0.02, 0.0);
+        assert!(map.at(&inside) > 0.015, "{}", map.at(&inside));
+        let square = [
+            Point2::new(-0.06, -0.03),
+            Point2::new(0.0, -0.03),
+            Point2::new(0.0, 0.03),
+            Point2::new(-0.06, 0.03),
+        ];
+        map.clear_inside(&square);
+        assert_eq!(map.at(&inside), f32::NEG_INFINITY);
+        assert!(map.at(&block) > 0.015);
+        assert!(map.at(&Point2::new(-0.1, 0.0)) < 0.005);
+        // clockwise, or too few corners: nothing is inside
+        let mut again = map_of(&frame);
+        again.clear_inside(&[square[0], square[3], square[2], square[1]]);
+        again.clear_inside(&square[..2]);
+        assert!(again.at(&inside) > 0.015);
     }
 
     /// A rod's seen points: `len` long and 12 mm wide along `angle`.
