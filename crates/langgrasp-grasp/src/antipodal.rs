@@ -2103,41 +2103,13 @@ fn run_by_sorting(xs: &[f32], x0: f32, gap: f32) -> (f32, f32) {
 
 /// The direction of largest spread of a point set (unit; `x` for fewer
 /// than three points or no spread): the eigenvector of the largest
-/// eigenvalue of the covariance `C = Σ dᵢdᵢᵀ/m − d̄d̄ᵀ`, found as the smallest
-/// one of `−C` in closed form ([`langgrasp_pcl::normals::smallest_eigenvector`];
-/// an iterative decomposition here cost about 5 % of a detection). The
-/// sums are taken in one pass over the points, which are offsets of at
-/// most a hand's opening, so `f32` loses nothing that matters; the
-/// covariance is formed in `f64`.
+/// eigenvalue of the covariance `C` ([`langgrasp_pcl::normals::covariance`]),
+/// found as the smallest one of `−C` in closed form
+/// ([`langgrasp_pcl::normals::smallest_eigenvector`]; an iterative
+/// decomposition here cost about 5 % of a detection).
 fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
-    let (mut s, mut o, mut m) = ([0f32; 3], [0f32; 6], 0u32);
-    for d in points {
-        s[0] += d.x;
-        s[1] += d.y;
-        s[2] += d.z;
-        o[0] += d.x * d.x;
-        o[1] += d.x * d.y;
-        o[2] += d.x * d.z;
-        o[3] += d.y * d.y;
-        o[4] += d.y * d.z;
-        o[5] += d.z * d.z;
-        m += 1;
-    }
-    if m < 3 {
-        return Vector3::x();
-    }
-    let inv = 1.0 / f64::from(m);
-    let mean = s.map(|v| f64::from(v) * inv);
-    let e = |k: usize, a: usize, b: usize| mean[a] * mean[b] - f64::from(o[k]) * inv;
-    let neg_cov = [
-        e(0, 0, 0),
-        e(1, 0, 1),
-        e(2, 0, 2),
-        e(3, 1, 1),
-        e(4, 1, 2),
-        e(5, 2, 2),
-    ];
-    langgrasp_pcl::normals::smallest_eigenvector(neg_cov)
+    langgrasp_pcl::normals::covariance(points.map(|p| [p.x, p.y, p.z]), &Point3::origin())
+        .and_then(|c| langgrasp_pcl::normals::smallest_eigenvector(c.map(|v| -v)))
         .map(|v| Vector3::new(v.x as f32, v.y as f32, v.z as f32))
         .and_then(|v| v.try_normalize(1e-6))
         .unwrap_or(Vector3::x())

@@ -272,15 +272,36 @@ fn estimate(
 /// `nbs` (see the module docs), or `None` when it is degenerate (fewer than
 /// 3 points, all at one place, or non-finite).
 ///
-/// The 3 × 3 covariance is accumulated relative to `origin` (small numbers,
-/// no cancellation) and solved in closed form by [`smallest_eigenvector`].
+/// The 3 × 3 covariance ([`covariance`], relative to `origin`) is solved in
+/// closed form by [`smallest_eigenvector`].
 pub(crate) fn pca_normal(
     nbs: impl Iterator<Item = [f32; 3]>,
     origin: &Point3<f32>,
 ) -> Option<Vector3<f32>> {
+    let n = smallest_eigenvector(covariance(nbs, origin)?)?;
+    Some(Vector3::new(n.x as f32, n.y as f32, n.z as f32))
+}
+
+/// The covariance `Σ dᵢdᵢᵀ/m − d̄d̄ᵀ` of the points `pts`, as
+/// `[xx, xy, xz, yy, yz, zz]` (the layout [`smallest_eigenvector`] takes),
+/// or `None` for fewer than 3 points, a non-finite sum or no spread.
+///
+/// The sums are taken in one pass in `f32` over the offsets `d = q − origin`
+/// (small numbers near the points: no cancellation worth the name), the
+/// covariance is formed from them in `f64`.
+///
+/// ```
+/// use langgrasp_pcl::normals::covariance;
+/// use nalgebra::Point3;
+/// let pts = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, -0.5, 0.0]];
+/// let c = covariance(pts.into_iter(), &Point3::origin()).unwrap();
+/// assert_eq!(c, [0.5, 0.0, 0.0, 0.125, 0.0, 0.0]);
+/// assert!(covariance(pts[..2].iter().copied(), &Point3::origin()).is_none());
+/// ```
+pub fn covariance(pts: impl Iterator<Item = [f32; 3]>, origin: &Point3<f32>) -> Option<[f64; 6]> {
     // Sums of d and of the six distinct entries of d dᵀ.
     let (mut s, mut o, mut m) = ([0f32; 3], [0f32; 6], 0u32);
-    for q in nbs {
+    for q in pts {
         let d = Vector3::new(q[0] - origin.x, q[1] - origin.y, q[2] - origin.z);
         s[0] += d.x;
         s[1] += d.y;
@@ -307,11 +328,7 @@ pub(crate) fn pca_normal(
         e(4, 1, 2),
         e(5, 2, 2),
     ];
-    if !(cov.iter().all(|c| c.is_finite()) && cov[0] + cov[3] + cov[5] > 0.0) {
-        return None;
-    }
-    let n = smallest_eigenvector(cov)?;
-    Some(Vector3::new(n.x as f32, n.y as f32, n.z as f32))
+    (cov.iter().all(|c| c.is_finite()) && cov[0] + cov[3] + cov[5] > 0.0).then_some(cov)
 }
 
 /// The unit eigenvector of the smallest eigenvalue of the symmetric matrix
