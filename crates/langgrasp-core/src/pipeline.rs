@@ -425,6 +425,15 @@ struct Held {
     shape: Option<crate::placing::ItemShape>,
 }
 
+/// What a grasp is for: the part the arm is told it is meant for (`None`:
+/// anywhere on the object), the step after it, and optionally which of the
+/// safe grasps may be tried, judged by how they would hold the item.
+struct Aim<'a> {
+    part: Option<String>,
+    purpose: GraspPurpose,
+    only: Option<&'a dyn Fn(&Held) -> bool>,
+}
+
 fn fail(stage: Stage, error: Error) -> StepFailure {
     StepFailure {
         stage,
@@ -673,23 +682,39 @@ impl LangGrasp {
             Some(Action::Place) => GraspPurpose::Place,
             _ => GraspPurpose::Pick,
         };
-        let part = step.target.part.clone();
-        self.grasp_seen(step, part, purpose, frame, det, held)
+        let aim = Aim {
+            part: step.target.part.clone(),
+            purpose,
+            only: None,
+        };
+        self.grasp_seen(step, aim, frame, det, held)?
+            .ok_or_else(|| {
+                fail(
+                    Stage::Detect,
+                    Error::NoGrasp {
+                        reason: "no grasp was tried".into(),
+                    },
+                )
+            })
     }
 
     /// Detects grasps on what `det` found in `frame`, executes the best safe
-    /// one (retrying the next ones after a slip) and holds the item. The
-    /// arm is told the grasp is meant for `part` (`None`: anywhere on the
-    /// object).
+    /// one as `aim` says (retrying the next ones after a slip) and holds the
+    /// item. `Ok(None)`, with nothing sent to the arm, when `aim.only`
+    /// accepts none of the safe grasps.
     fn grasp_seen(
         &self,
         step: &Step,
-        part: Option<String>,
-        purpose: GraspPurpose,
+        aim: Aim<'_>,
         frame: RgbdFrame,
         det: Detection,
         held: &mut Option<Held>,
-    ) -> std::result::Result<StepResult, StepFailure> {
+    ) -> std::result::Result<Option<StepResult>, StepFailure> {
+        let Aim {
+            part,
+            purpose,
+            only,
+        } = aim;
         let cam_to_world = frame.camera_to_world;
         let world_to_cam = cam_to_world.inverse();
         let user = Point3::from(self.config.places.user_m);
@@ -772,9 +797,24 @@ impl LangGrasp {
         // the item (slipped, missed, wrong part: what a gripper's width
         // feedback shows) is retried with the next one. Collisions are not.
         let attempts = self.config.max_grasp_attempts.max(1);
+        let holding = |gw: &Grasp| Held {
+            object: step.target.object.clone(),
+            grasp_world: gw.clone(),
+            object_centroid_world: centroid_world,
+            centroid_height_m,
+            shape: shape.clone(),
+        };
+        let tried: Vec<_> = safe
+            .into_iter()
+            .filter(|(_, gw, _)| only.is_none_or(|ok| ok(&holding(gw))))
+            .take(attempts)
+            .collect();
+        if tried.is_empty() {
+            return Ok(None);
+        }
         let mut last_failure = None;
         let mut executed = None;
-        for (i, gw, cmd) in safe.into_iter().take(attempts) {
+        for (i, gw, cmd) in tried {
             self.emit(PipelineEvent::ArmCommand {
                 step: step.step,
                 command: cmd.name(),
@@ -806,13 +846,7 @@ impl LangGrasp {
         // picked up again: no longer where this run put it
         self.placed_items()
             .retain(|p| p.object != step.target.object);
-        *held = Some(Held {
-            object: step.target.object.clone(),
-            grasp_world: grasp_world.clone(),
-            object_centroid_world: centroid_world,
-            centroid_height_m,
-            shape,
-        });
+        *held = Some(holding(&grasp_world));
         let chosen_grasp = grasps[idx].clone();
         let mut alternatives = vec![chosen_grasp.clone()];
         alternatives.extend(
@@ -823,13 +857,13 @@ impl LangGrasp {
                 .map(|(_, g)| g)
                 .take(self.config.top_k.saturating_sub(1)),
         );
-        Ok(StepResult {
+        Ok(Some(StepResult {
             detection: Some(det),
             grasp: Some(chosen_grasp),
             alternatives,
             arm_pose: Some(grasp_world.pose),
             arm: Some(report),
-        })
+        }))
     }
 
     /// The part asked for in `step` is not in view in `frame`, where `det`
@@ -837,9 +871,9 @@ impl LangGrasp {
     /// where it stood, turned about the vertical through its centre by one of
     /// [`TURN_YAWS`](crate::placing::TURN_YAWS) (the item and the gripper
     /// kept above what is seen around it, the item allowed to shift by
-    /// [`TURN_SHIFT_M`]), or put back as it was when no turn fits. `true`
-    /// when the object was moved (the frame is then out of date); a failed
-    /// grasp or release fails the step.
+    /// [`TURN_SHIFT_M`]). Only grasps with which a turn fits are tried, so
+    /// nothing moves when none does. `true` when the object was turned (the
+    /// frame is then out of date); a failed grasp or release fails the step.
     fn turn_for_part(
         &self,
         step: &Step,
@@ -847,33 +881,31 @@ impl LangGrasp {
         det: &Detection,
         held: &mut Option<Held>,
     ) -> std::result::Result<bool, StepFailure> {
-        // whether a turn fits depends on where the gripper holds the item:
-        // the grasp comes first
         let mut whole = det.clone();
         whole.segment.part_fallback = true;
-        // (anywhere on it: this grasp only moves it)
-        self.grasp_seen(step, None, GraspPurpose::Place, frame.clone(), whole, held)?;
-        let Some(h) = held.clone() else {
+        let (_, _, shape) = self.object_extent(frame, &step.target, &whole, &frame.camera_to_world);
+        let Some(shape) = shape else {
             return Ok(false);
         };
-        let planned = h.shape.as_ref().and_then(|shape| {
-            // the space seen around the item, less the item itself
-            let mut around = frame.clone();
-            erase_item(&mut around, shape);
-            let spot = Point3::new(shape.centre.x, shape.centre.y, shape.bottom_z);
-            let area = PlaceArea::around(&spot, TURN_SHIFT_M)
-                .on_surface(SURFACE_MAX_RISE_M)
-                .turned_by(&crate::placing::TURN_YAWS);
-            // the part not in view is behind what was seen, within the
-            // item's catalogue length: it swings round with the turn
-            let eye = frame.camera_to_world.translation.vector.xy();
-            let away = (shape.centre.coords - eye).try_normalize(1e-6);
-            let length_m =
-                crate::catalog::object(&step.target.object).map(|o| o.size_m[0].max(o.size_m[1]));
+        // the space seen around the item, less the item itself
+        let mut around = frame.clone();
+        erase_item(&mut around, &shape);
+        // the part not in view is behind what was seen, within the item's
+        // catalogue length: it swings round with the turn
+        let eye = frame.camera_to_world.translation.vector.xy();
+        let length_m =
+            crate::catalog::object(&step.target.object).map(|o| o.size_m[0].max(o.size_m[1]));
+        let reaching = match ((shape.centre.coords - eye).try_normalize(1e-6), length_m) {
+            (Some(away), Some(l)) => shape.clone().hidden_behind(away, l),
+            _ => shape.clone(),
+        };
+        let spot = Point3::new(shape.centre.x, shape.centre.y, shape.bottom_z);
+        let area = PlaceArea::around(&spot, TURN_SHIFT_M)
+            .on_surface(SURFACE_MAX_RISE_M)
+            .turned_by(&crate::placing::TURN_YAWS);
+        let turn_of = |h: &Held| {
             let mut whole = h.clone();
-            if let (Some(away), Some(l)) = (away, length_m) {
-                whole.shape = Some(shape.clone().hidden_behind(away, l));
-            }
+            whole.shape = Some(reaching.clone());
             plan_release_on(
                 &whole,
                 &around,
@@ -881,9 +913,22 @@ impl LangGrasp {
                 self.config.place_clearance_m,
                 &self.gripper,
                 &self.placed_items(),
-                Some(shape),
+                Some(&shape),
             )
-        });
+        };
+        // only grasps a turn fits with are tried (anywhere on the item:
+        // this grasp only moves it)
+        let fits = |h: &Held| turn_of(h).is_some();
+        let aim = Aim {
+            part: None,
+            purpose: GraspPurpose::Place,
+            only: Some(&fits),
+        };
+        let grasped = self.grasp_seen(step, aim, frame.clone(), whole, held)?;
+        let (Some(_), Some(h)) = (grasped, held.clone()) else {
+            return Ok(false);
+        };
+        let planned = turn_of(&h);
         let clearance = Translation3::new(0.0, 0.0, self.config.place_clearance_m);
         let pose = planned.unwrap_or(clearance * h.grasp_world.pose);
         let cmd = ArmCommand::Place {
