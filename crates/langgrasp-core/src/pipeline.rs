@@ -872,7 +872,7 @@ impl LangGrasp {
     /// [`TURN_YAWS`](crate::placing::TURN_YAWS) (the item and the gripper
     /// kept above what is seen around it, the item allowed to shift by
     /// [`TURN_SHIFT_M`]). Only grasps with which a turn fits are tried, so
-    /// nothing moves when none does. `true` when the object was turned (the
+    /// nothing moves when none does. `true` when the object was moved (the
     /// frame is then out of date); a failed grasp or release fails the step.
     fn turn_for_part(
         &self,
@@ -928,6 +928,8 @@ impl LangGrasp {
         let (Some(_), Some(h)) = (grasped, held.clone()) else {
             return Ok(false);
         };
+        // (the grasp held is one a turn fits with; should the plan come out
+        // otherwise, the item goes back where it stood)
         let planned = turn_of(&h);
         let clearance = Translation3::new(0.0, 0.0, self.config.place_clearance_m);
         let pose = planned.unwrap_or(clearance * h.grasp_world.pose);
