@@ -903,17 +903,22 @@ impl LangGrasp {
         let area = PlaceArea::around(&spot, TURN_SHIFT_M)
             .on_surface(SURFACE_MAX_RISE_M)
             .turned_by(&crate::placing::TURN_YAWS);
+        // (one map for every grasp tried: it depends on the item alone)
+        let map = release_map(
+            &reaching,
+            &around,
+            &area,
+            &self.placed_items(),
+            Some(&shape),
+        );
         let turn_of = |h: &Held| {
-            let mut whole = h.clone();
-            whole.shape = Some(reaching.clone());
-            plan_release_on(
-                &whole,
-                &around,
+            plan_release_in(
+                h,
+                &reaching,
+                &map,
                 &area,
                 self.config.place_clearance_m,
                 &self.gripper,
-                &self.placed_items(),
-                Some(&shape),
             )
         };
         // only grasps a turn fits with are tried (anywhere on the item:
@@ -1297,7 +1302,6 @@ impl LangGrasp {
                         self.config.place_clearance_m,
                         &self.gripper,
                         &self.placed_items(),
-                        None,
                     )
                 });
                 let pose =
@@ -1463,9 +1467,25 @@ fn plan_release_on(
     clearance_m: f32,
     gripper: &Gripper,
     placed: &[PlacedItem],
-    standing: Option<&crate::placing::ItemShape>,
 ) -> Option<Isometry3<f32>> {
     let shape = h.shape.as_ref()?;
+    let map = release_map(shape, frame, area, placed, None);
+    plan_release_in(h, shape, &map, area, clearance_m, gripper)
+}
+
+/// The height map a release of an item shaped `shape` over `area` is
+/// planned on: what `frame` shows around the area (as far as the item
+/// reaches, and 5 cm more), with this run's placed items stamped in. For an
+/// item `standing` in the area (to be turned round where it is), what
+/// stands next to a blind spot is taken to go on into it (its own shadow,
+/// a neighbour's), and where it stands now nothing else does.
+fn release_map(
+    shape: &crate::placing::ItemShape,
+    frame: &RgbdFrame,
+    area: &PlaceArea,
+    placed: &[PlacedItem],
+    standing: Option<&crate::placing::ItemShape>,
+) -> HeightMap {
     let reach = shape
         .footprint
         .iter()
@@ -1484,12 +1504,23 @@ fn plan_release_on(
     );
     stamp_placed(&mut map, placed);
     if let Some(item) = standing {
-        // what stands next to a blind spot goes on into it (the item's
-        // own shadow, a neighbour's); where the item stands now, nothing
-        // else does
         map.fill_unseen(TURN_BLIND_CELLS);
         map.clear_inside(&item.outline());
     }
+    map
+}
+
+/// The release over `area` on `map` of the item shaped `shape` held as
+/// `h` holds it: its fingertips, fingers and palm kept above what is seen,
+/// like the item.
+fn plan_release_in(
+    h: &Held,
+    shape: &crate::placing::ItemShape,
+    map: &HeightMap,
+    area: &PlaceArea,
+    clearance_m: f32,
+    gripper: &Gripper,
+) -> Option<Isometry3<f32>> {
     let g = &h.grasp_world;
     let half = 0.5 * g.width_m;
     let mut tips: Vec<Point3<f32>> = [-half, half]
@@ -1499,7 +1530,7 @@ fn plan_release_on(
     // and the fingers and palm, kept above what is seen just as the tips
     // are (a wall or a tall neighbour beside the spot)
     tips.extend(gripper_samples(gripper, g).iter().map(|q| g.pose * q));
-    plan_release(shape, &g.pose, &tips, area, &map, clearance_m, PLACE_CELL_M)
+    plan_release(shape, &g.pose, &tips, area, map, clearance_m, PLACE_CELL_M)
         .map(|r| r.gripper_pose)
 }
 

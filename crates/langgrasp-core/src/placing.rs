@@ -340,17 +340,7 @@ impl PlaceArea {
 
     /// Whether `c` may be the item's centre.
     pub fn admits(&self, c: &Point2<f32>) -> bool {
-        if self.outline.len() < 3 {
-            return true;
-        }
-        let n = self.outline.len();
-        (0..n).all(|i| {
-            let (a, b) = (self.outline[i], self.outline[(i + 1) % n]);
-            let e = b - a;
-            let len = e.norm();
-            // Left of a counter-clockwise edge by at least the inset.
-            len <= 1e-9 || (e.x * (c.y - a.y) - e.y * (c.x - a.x)) / len >= self.inset_m
-        })
+        self.outline.len() < 3 || inside_convex(&self.outline, c, self.inset_m)
     }
 }
 
@@ -369,6 +359,18 @@ pub(crate) fn xy_bounds(
 
 /// Counter-clockwise convex hull (Andrew's monotone chain); collinear
 /// points dropped.
+/// Whether `c` is left of every edge of the counter-clockwise convex
+/// `outline` by at least `inset_m` (edges shorter than 1 nm are skipped).
+fn inside_convex(outline: &[Point2<f32>], c: &Point2<f32>, inset_m: f32) -> bool {
+    let n = outline.len();
+    (0..n).all(|i| {
+        let (a, b) = (outline[i], outline[(i + 1) % n]);
+        let e = b - a;
+        let len = e.norm();
+        len <= 1e-9 || (e.x * (c.y - a.y) - e.y * (c.x - a.x)) / len >= inset_m
+    })
+}
+
 fn convex_hull(points: &[Point2<f32>]) -> Vec<Point2<f32>> {
     let mut p: Vec<Point2<f32>> = points
         .iter()
@@ -558,12 +560,7 @@ impl HeightMap {
         if outline.len() < 3 {
             return;
         }
-        let inside = |c: &Point2<f32>| {
-            (0..outline.len()).all(|i| {
-                let (a, b) = (outline[i], outline[(i + 1) % outline.len()]);
-                (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x) >= 0.0
-            })
-        };
+        let inside = |c: &Point2<f32>| inside_convex(outline, c, 0.0);
         for y in 0..self.ny {
             for x in 0..self.nx {
                 let c = self.origin
