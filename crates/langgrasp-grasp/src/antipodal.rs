@@ -104,8 +104,10 @@
 //!    (`θ` the smallest angle between a contact normal and the jaw's
 //!    outward direction, `r = extent / (cos θ_l + cos θ_r)` the radius of a
 //!    round section through the seen extremes; nothing, and `cos θ = 1`,
-//!    when all normals are turned by more than 70°, a box's edge): the
-//!    hand is opened and re-centred for that, and must still be free there.
+//!    when all normals are turned by more than 70°, a box's edge), and an
+//!    unseen jaw's surface by at least 2 mm (where it lies is known only to
+//!    a voxel: a box's far face beyond the edge of its top): the hand is
+//!    opened and re-centred for that, and must still be free there.
 //! 6. **Filter.** At least `min_points` content points, fingertips at least
 //!    `min_depth_m` past the first contact, no jaw whose contact normals all
 //!    face the other jaw (`max_inner_cos`: that finger would be inside the
@@ -207,6 +209,9 @@ const LEVEL_TIP_M: f32 = 0.003;
 /// An approach this near its family's base (cosine) is the base itself,
 /// not a tilt of it (`thin_tilt_penalty`).
 const TILT_BASE_COS: f32 = 0.9999;
+/// The least the hand opens past what was seen at an unobserved jaw (its
+/// surface was not seen: where it lies is known only to a voxel), metres.
+const UNSEEN_MARGIN_M: f32 = 0.002;
 
 /// Weights of the score terms (they need not sum to 1; the score is
 /// divided by their sum).
@@ -1459,7 +1464,14 @@ impl Prepared {
             }
         };
         let r_est = (phi - plo) / (cos_of(&jaws[0]) + cos_of(&jaws[1]));
-        let hidden = |j: &JawPatch| r_est * (1.0 - cos_of(j));
+        let hidden = |j: &JawPatch| {
+            let h = r_est * (1.0 - cos_of(j));
+            if j.observed() {
+                h
+            } else {
+                h.max(UNSEEN_MARGIN_M)
+            }
+        };
         let (lo_h, hi_h) = (plo - hidden(&jaws[0]), phi + hidden(&jaws[1]));
         if hi_h - lo_h + 2.0 * m > g.max_opening_m {
             return Err(Rejection::TooWide);

@@ -902,3 +902,40 @@ fn the_report_says_why_nothing_was_found() {
     );
     assert!(report.to_string().contains("too few"), "{report}");
 }
+
+/// The box of `box_is_grasped_across_its_width_only`, seen from the
+/// camera: of its two 10 × 12 cm faces, the one turned away was not seen.
+/// A hand closing square across the 4 cm width opens past the seen face by
+/// the width margin, and past the unseen one by at least 2 mm more (that
+/// face lies somewhere beyond the edge of the top face that was seen).
+#[test]
+fn an_unseen_jaw_gets_room_for_the_face_it_did_not_see() {
+    let a = 20f32.to_radians();
+    let ew = Vector3::new(a.cos(), a.sin(), 0.0);
+    let el = Vector3::new(-a.sin(), a.cos(), 0.0);
+    let c = Point3::new(0.0, 0.0, 0.05);
+    let bx = box_surface(c, [ew, el, Vector3::z()], [0.02, 0.06, 0.05], 0.002);
+    // the +ew face is turned away from the camera: no point in its middle
+    assert!(!bx.points.iter().any(|p| {
+        (p - c).dot(&ew) > 0.02 - 1e-4 && (p - c).dot(&el).abs() < 0.05 && p.z < 0.09
+    }));
+    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.004);
+    let ctx = merge(&[&bx, &table]);
+    let grasps = detector()
+        .detect(&whole_target(&bx, &ctx), &intent("box"))
+        .unwrap();
+    let margin = AntipodalConfig::default().width_margin_m;
+    let square: Vec<_> = grasps
+        .iter()
+        .filter(|g| g.closing_axis().dot(&ew).abs() > 0.995)
+        .collect();
+    assert!(square.len() >= 3, "{} grasps square across", square.len());
+    for g in square {
+        // the fingers' inner faces along `ew`, and their room past each face
+        let centre = (g.center() - c).dot(&ew);
+        let half = g.width_m * 0.5 * g.closing_axis().dot(&ew).abs();
+        let (seen, unseen) = (half - centre - 0.02, centre + half - 0.02);
+        assert!(seen > margin - 5e-4, "seen side {seen}: {g:?}");
+        assert!(unseen > margin + 0.0015, "unseen side {unseen}: {g:?}");
+    }
+}
