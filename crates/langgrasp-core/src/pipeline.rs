@@ -1059,9 +1059,16 @@ impl LangGrasp {
         // its length once it lies down)
         let length_m = crate::catalog::object(&target.object)
             .map(|o| o.size_m.iter().copied().fold(0.0f32, f32::max));
+        // (at the end the camera saw stop, it does not: only ends out of
+        // view go on)
         let shape =
             crate::placing::ItemShape::from_points(&pts, support_z).map(|s| match length_m {
-                Some(l) => s.reaching(l),
+                Some(l) => {
+                    let z = 0.5 * (s.bottom_z + s.top_z);
+                    s.reaching_where(l, |end, out| {
+                        hidden_beyond(frame, cam_to_world, &Point3::new(end.x, end.y, z), &out)
+                    })
+                }
                 None => s,
             });
         (c, (c.z - bottom).max(0.0), shape)
@@ -1473,6 +1480,41 @@ fn plan_release_on(
     plan_release_in(h, shape, &map, area, clearance_m, gripper)
 }
 
+/// Whether the camera could not see past the end `end` (world frame) of a
+/// long item, along the horizontal unit direction `out`: of the points
+/// [`END_PROBE_STEP_M`], 2× and 3× that beyond it, most lie behind a surface
+/// seen nearer on their rays (a neighbour in front of that end) or where
+/// there is no reading; past an end the camera saw stop, it sees the
+/// surface under the item, at or beyond each point.
+fn hidden_beyond(
+    frame: &RgbdFrame,
+    cam_to_world: &Isometry3<f32>,
+    end: &Point3<f32>,
+    out: &Vector2<f32>,
+) -> bool {
+    let world_to_cam = cam_to_world.inverse();
+    let hidden = (1..=3)
+        .filter(|&k| {
+            let p = end + Vector3::new(out.x, out.y, 0.0) * (k as f32 * END_PROBE_STEP_M);
+            let c = world_to_cam * p;
+            match frame.intrinsics.project_to_pixel(&c) {
+                Some((u, v)) => frame
+                    .depth
+                    .depth_m(u, v)
+                    .is_none_or(|d| d < c.z - END_PROBE_TOLERANCE_M),
+                None => true,
+            }
+        })
+        .count();
+    hidden >= 2
+}
+
+/// Spacing of the points probed past a long item's seen end, metres.
+const END_PROBE_STEP_M: f32 = 0.01;
+/// How much nearer than a probed point a seen surface must be to hide it,
+/// metres.
+const END_PROBE_TOLERANCE_M: f32 = 0.01;
+
 /// The height map a release of an item shaped `shape` over `area` is
 /// planned on: what `frame` shows around the area (as far as the item
 /// reaches, and 5 cm more), with this run's placed items stamped in. For an
@@ -1768,6 +1810,35 @@ mod tests {
             target: Some(target),
         };
         (loc, pts)
+    }
+
+    /// Seen from 1 m above the table (at z = 0.01 m), straight down, a
+    /// rod's end 1 cm short of a 4 cm block is hidden past it (the block's
+    /// top is seen nearer than the points probed there); its other end, with
+    /// the table beyond, is not.
+    #[test]
+    fn an_end_next_to_a_taller_neighbour_is_hidden_past_it() {
+        let frame = crate::placing::tests::frame_of(|x, _| {
+            if (0.05..0.10).contains(&x) {
+                0.05
+            } else {
+                0.01
+            }
+        });
+        let cam = frame.camera_to_world;
+        let z = 0.016;
+        let hidden = |x: f32, out: f32| {
+            hidden_beyond(
+                &frame,
+                &cam,
+                &Point3::new(x, 0.0, z),
+                &Vector2::new(out, 0.0),
+            )
+        };
+        assert!(hidden(0.04, 1.0));
+        assert!(!hidden(-0.04, -1.0));
+        // past the block, the table is seen again
+        assert!(!hidden(0.11, 1.0));
     }
 
     #[test]

@@ -76,7 +76,7 @@ struct GridRelease {
 
 /// Most footprint points taken from the seen points (a long item seen
 /// shorter than it is gains six per [`REACH_STEP_M`] of the shortfall, see
-/// [`ItemShape::reaching`]).
+/// [`ItemShape::reaching_where`]).
 const MAX_FOOTPRINT: usize = 400;
 /// Spacing of the footprint points added where an item is longer than seen.
 const REACH_STEP_M: f32 = 0.005;
@@ -140,18 +140,28 @@ impl ItemShape {
 
     /// The footprint of a long item that is at least `length_m` long but was
     /// seen shorter (one end behind something, or a thin part the segmenter
-    /// missed), lengthened at **both** ends by the shortfall along its
-    /// principal axis: the camera cannot tell which end goes on, so the
-    /// release must be free either way. Items seen at least as long, and
-    /// items less than three times as long as they are wide in the footprint,
-    /// are kept as they are.
+    /// missed), lengthened by the shortfall along its principal axis at the
+    /// ends past which `hidden(end, outward)` says the camera could not see
+    /// (given the end of the middle line and the unit direction along `±a`
+    /// away from the item): an end behind a neighbour goes on there, not
+    /// where the camera saw the item stop. When neither end is hidden (a
+    /// thin part missed rather than an end out of view) the camera cannot
+    /// tell which end goes on, so both are lengthened and the release must
+    /// be free either way. Items seen at least as long, and items less than
+    /// three times as long as they are wide in the footprint, are kept as
+    /// they are.
     ///
     /// With the footprint's principal axis `a` (the larger eigenvector of
     /// its 2 × 2 covariance) and the seen extent `[s₋, s₊]` along it, the
     /// shortfall is `d = length_m − (s₊ − s₋)` and the points added are those
-    /// of the segments `s₊ … s₊ + d` and `s₋ − d … s₋` at the footprint's
-    /// two side lines and its middle line, every [`REACH_STEP_M`].
-    pub fn reaching(mut self, length_m: f32) -> Self {
+    /// of the segments `s₊ … s₊ + d` and / or `s₋ − d … s₋` at the
+    /// footprint's two side lines and its middle line, every
+    /// [`REACH_STEP_M`].
+    pub fn reaching_where(
+        mut self,
+        length_m: f32,
+        hidden: impl Fn(Point2<f32>, Vector2<f32>) -> bool,
+    ) -> Self {
         let n = self.footprint.len();
         if n < 3 || !(length_m.is_finite() && length_m > 0.0) {
             return self;
@@ -187,12 +197,26 @@ impl ItemShape {
         if !(short > REACH_STEP_M && seen >= 3.0 * wide) {
             return self;
         }
+        let t_mid = 0.5 * (t_lo + t_hi);
+        let (hi_hidden, lo_hidden) = (
+            hidden(c + a * s_hi + b * t_mid, a),
+            hidden(c + a * s_lo + b * t_mid, -a),
+        );
+        let (hi_end, lo_end) = if hi_hidden || lo_hidden {
+            (hi_hidden, lo_hidden)
+        } else {
+            (true, true)
+        };
         let steps = (short / REACH_STEP_M).ceil() as usize;
         for k in 1..=steps {
             let ds = (k as f32 * REACH_STEP_M).min(short);
-            for t in [t_lo, 0.5 * (t_lo + t_hi), t_hi] {
-                self.footprint.push(c + a * (s_hi + ds) + b * t);
-                self.footprint.push(c + a * (s_lo - ds) + b * t);
+            for t in [t_lo, t_mid, t_hi] {
+                if hi_end {
+                    self.footprint.push(c + a * (s_hi + ds) + b * t);
+                }
+                if lo_end {
+                    self.footprint.push(c + a * (s_lo - ds) + b * t);
+                }
             }
         }
         self
@@ -801,13 +825,13 @@ pub(crate) fn plan_release(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::camera::{CameraIntrinsics, DepthImage, RgbImage};
 
     /// A camera 1 m above the origin looking straight down at a depth map
     /// given as a function of world (x, y) → surface z.
-    fn frame_of(surface: impl Fn(f32, f32) -> f32) -> RgbdFrame {
+    pub(crate) fn frame_of(surface: impl Fn(f32, f32) -> f32) -> RgbdFrame {
         let (w, h) = (200u32, 200u32);
         let k = CameraIntrinsics::new(w, h, 200.0, 200.0, 100.0, 100.0).unwrap();
         // camera looks down: camera z = -world z, camera x = world x, camera y = -world y
@@ -919,7 +943,7 @@ mod tests {
         let c = Point2::new(0.4, -0.1);
         let seen = ItemShape::from_points(&rod_item(c, 0.10, angle), Some(0.0)).unwrap();
         let n = seen.footprint.len();
-        let long = seen.clone().reaching(0.14);
+        let long = seen.clone().reaching_where(0.14, |_, _| true);
         // 4 cm short: 4 cm more at each end, no wider, same centre
         assert!((extent_along(&long.footprint, a) - 0.18).abs() < 1e-3);
         assert!((extent_along(&long.footprint, b) - 0.012).abs() < 1e-3);
@@ -927,10 +951,44 @@ mod tests {
         assert_eq!(long.centre, seen.centre);
         // seen whole, not long, or no length: as it was
         let whole = ItemShape::from_points(&rod_item(c, 0.14, angle), Some(0.0)).unwrap();
-        assert_eq!(whole.clone().reaching(0.14), whole);
+        let both = |_: Point2<f32>, _: Vector2<f32>| true;
+        assert_eq!(whole.clone().reaching_where(0.14, both), whole);
         let block = ItemShape::from_points(&square_item(c, 0.03), Some(0.0)).unwrap();
-        assert_eq!(block.clone().reaching(0.14), block);
-        assert_eq!(seen.clone().reaching(f32::NAN), seen);
+        assert_eq!(block.clone().reaching_where(0.14, both), block);
+        assert_eq!(seen.clone().reaching_where(f32::NAN, both), seen);
+        // neither end hidden (a thin part missed): both ends, as well
+        let none = seen.clone().reaching_where(0.14, |_, _| false);
+        assert!((extent_along(&none.footprint, a) - 0.18).abs() < 1e-3);
+    }
+
+    /// The rod of `a_rod_seen_short_is_lengthened_at_both_ends` with only
+    /// its `+a` end out of view: 4 cm more there, none at the other end;
+    /// the test is asked about both ends, each with its outward direction.
+    #[test]
+    fn a_rod_seen_short_goes_on_only_past_its_hidden_end() {
+        let angle = 0.5f32;
+        let a = Vector2::new(angle.cos(), angle.sin());
+        let c = Point2::new(0.4, -0.1);
+        let seen = ItemShape::from_points(&rod_item(c, 0.10, angle), Some(0.0)).unwrap();
+        let asked = std::cell::RefCell::new(Vec::new());
+        let long = seen.clone().reaching_where(0.14, |end, out| {
+            asked.borrow_mut().push((end, out));
+            out.dot(&a) > 0.0
+        });
+        let lo = |f: &[Point2<f32>], d: Vector2<f32>| {
+            f.iter()
+                .map(|p| (p - c).dot(&d))
+                .fold(f32::INFINITY, f32::min)
+        };
+        assert!((extent_along(&long.footprint, a) - 0.14).abs() < 1e-3);
+        assert!((lo(&long.footprint, a) - lo(&seen.footprint, a)).abs() < 1e-4);
+        assert!((-lo(&long.footprint, -a) - 0.09).abs() < 1e-3);
+        let asked = asked.into_inner();
+        assert_eq!(asked.len(), 2);
+        for (end, out) in asked {
+            assert!((out.norm() - 1.0).abs() < 1e-5 && out.dot(&a).abs() > 0.999);
+            assert!(((end - c).dot(&out) - 0.05).abs() < 2e-3, "{end} {out}");
+        }
     }
 
     /// A 6 cm block seen from the −y side, whose catalogue length is 10 cm:
