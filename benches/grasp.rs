@@ -1,5 +1,6 @@
 //! Grasp detection speed on synthetic regions, one thread (a one-thread
-//! rayon pool: the detector's only parallelism is rayon's).
+//! rayon pool: the detector's only parallelism is rayon's), and at GPD's
+//! sizes on every core too.
 //!
 //! Region: the camera-visible surfaces of a 6 × 4 × 10 cm box, a 3 cm
 //! handle 15 cm long and an 8 cm apple, sampled on a grid with ±0.5 mm
@@ -11,7 +12,9 @@
 //! geometric candidate generation (0.12 s for 2 k points and 100 samples;
 //! 6.9 s for 36 k points, 5.8 s of it normals): `2k_100_samples` (about
 //! 3.8 mm apart, 100 samples) and `36k_estimate_normals` (about 0.9 mm
-//! apart, default samples), normals estimated in both.
+//! apart, default samples), normals estimated in both; `gpd_sizes_Nthreads`,
+//! the same on a pool of every core (GPD's shipped configuration runs its
+//! candidate generation on 4 OpenMP threads).
 // criterion_group! generates an undocumented public function.
 #![allow(missing_docs)]
 
@@ -162,6 +165,19 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("36k_estimate_normals", |b| {
         b.iter(|| pool.install(|| black_box(det.detect(&loc_36k, &intent).unwrap())))
+    });
+    g.finish();
+
+    // GPD's candidate generation runs `num_threads` OpenMP threads (4 in
+    // its shipped `eigen_params.cfg`): the same sizes on every core here
+    let all = rayon::ThreadPoolBuilder::new().build().unwrap();
+    let mut g = c.benchmark_group(format!("gpd_sizes_{}threads", all.current_num_threads()));
+    g.sample_size(20);
+    g.bench_function("2k_100_samples", |b| {
+        b.iter(|| all.install(|| black_box(gpd_2k.detect(&loc_2k, &intent).unwrap())))
+    });
+    g.bench_function("36k_estimate_normals", |b| {
+        b.iter(|| all.install(|| black_box(det.detect(&loc_36k, &intent).unwrap())))
     });
     g.finish();
 }
