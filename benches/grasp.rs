@@ -158,28 +158,26 @@ fn bench(c: &mut Criterion) {
         ..AntipodalConfig::default()
     })
     .unwrap();
-    let mut g = c.benchmark_group("gpd_sizes_1thread");
-    g.sample_size(20);
-    g.bench_function("2k_100_samples", |b| {
-        b.iter(|| pool.install(|| black_box(gpd_2k.detect(&loc_2k, &intent).unwrap())))
-    });
-    g.bench_function("36k_estimate_normals", |b| {
-        b.iter(|| pool.install(|| black_box(det.detect(&loc_36k, &intent).unwrap())))
-    });
-    g.finish();
-
     // GPD's candidate generation runs `num_threads` OpenMP threads (4 in
-    // its shipped `eigen_params.cfg`): the same sizes on every core here
+    // its shipped `eigen_params.cfg`): the same sizes on every core too
     let all = rayon::ThreadPoolBuilder::new().build().unwrap();
-    let mut g = c.benchmark_group(format!("gpd_sizes_{}threads", all.current_num_threads()));
-    g.sample_size(20);
-    g.bench_function("2k_100_samples", |b| {
-        b.iter(|| all.install(|| black_box(gpd_2k.detect(&loc_2k, &intent).unwrap())))
-    });
-    g.bench_function("36k_estimate_normals", |b| {
-        b.iter(|| all.install(|| black_box(det.detect(&loc_36k, &intent).unwrap())))
-    });
-    g.finish();
+    for (name, pool) in [
+        ("gpd_sizes_1thread".to_string(), &pool),
+        (
+            format!("gpd_sizes_{}threads", all.current_num_threads()),
+            &all,
+        ),
+    ] {
+        let mut g = c.benchmark_group(name);
+        g.sample_size(20);
+        g.bench_function("2k_100_samples", |b| {
+            b.iter(|| pool.install(|| black_box(gpd_2k.detect(&loc_2k, &intent).unwrap())))
+        });
+        g.bench_function("36k_estimate_normals", |b| {
+            b.iter(|| pool.install(|| black_box(det.detect(&loc_36k, &intent).unwrap())))
+        });
+        g.finish();
+    }
 }
 
 criterion_group!(benches, bench);

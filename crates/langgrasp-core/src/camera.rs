@@ -500,6 +500,15 @@ impl RgbdFrame {
     pub fn up_in_camera(&self) -> nalgebra::Vector3<f32> {
         self.camera_to_world.rotation.inverse() * nalgebra::Vector3::z()
     }
+
+    /// Whether the camera saw a surface nearer than the camera-frame point
+    /// `p` by more than `tolerance_m` on its ray (`p` is behind it):
+    /// `Some(true)`; at or beyond `p`: `Some(false)`; `None` where its pixel
+    /// has no reading or `p` projects outside the image.
+    pub fn seen_nearer(&self, p: &Point3<f32>, tolerance_m: f32) -> Option<bool> {
+        let (u, v) = self.intrinsics.project_to_pixel(p)?;
+        self.depth.depth_m(u, v).map(|d| d < p.z - tolerance_m)
+    }
 }
 
 #[cfg(test)]

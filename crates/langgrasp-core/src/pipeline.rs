@@ -1496,14 +1496,7 @@ fn hidden_beyond(
     let hidden = (1..=3)
         .filter(|&k| {
             let p = end + Vector3::new(out.x, out.y, 0.0) * (k as f32 * END_PROBE_STEP_M);
-            let c = world_to_cam * p;
-            match frame.intrinsics.project_to_pixel(&c) {
-                Some((u, v)) => frame
-                    .depth
-                    .depth_m(u, v)
-                    .is_none_or(|d| d < c.z - END_PROBE_TOLERANCE_M),
-                None => true,
-            }
+            frame.seen_nearer(&(world_to_cam * p), END_PROBE_TOLERANCE_M) != Some(false)
         })
         .count();
     hidden >= 2

@@ -646,21 +646,12 @@ pub(crate) fn free_lift_m(
     let ny = ((span.y / STEP_M).ceil() as usize + 1).min(200);
     let levels = ((max_lift_m + margin_m) / STEP_M).ceil() as usize + 1;
     let world_to_cam = frame.camera_to_world.inverse();
-    let k = &frame.intrinsics;
     for l in 0..levels.min(100) {
         let z = top_z + 0.005 + l as f32 * STEP_M;
         for j in 0..ny {
             for i in 0..nx {
                 let p = Point3::new(lo.x + i as f32 * STEP_M, lo.y + j as f32 * STEP_M, z);
-                let c = world_to_cam * p;
-                let Some((u, v)) = k.project_to_pixel(&c) else {
-                    continue;
-                };
-                if frame
-                    .depth
-                    .depth_m(u, v)
-                    .is_some_and(|d| d < c.z - TOLERANCE_M)
-                {
+                if frame.seen_nearer(&(world_to_cam * p), TOLERANCE_M) == Some(true) {
                     let blocked = l as f32 * STEP_M;
                     return (blocked - margin_m).clamp(0.0, max_lift_m);
                 }
@@ -861,6 +852,20 @@ pub(crate) mod tests {
         }
         let depth = DepthImage::from_metres(w, h, &metres, 0.001).unwrap();
         RgbdFrame::new(RgbImage::new(w, h), depth, k, cam_to_world).unwrap()
+    }
+
+    /// Seen from 1 m above a floor at z = 0.01 m: a point under the floor is
+    /// behind what was seen, one above it is not, and one outside the
+    /// image has no answer.
+    #[test]
+    fn a_point_under_the_seen_floor_is_behind_it() {
+        let frame = frame_of(|_, _| 0.01);
+        let to_cam = frame.camera_to_world.inverse();
+        let at = |x: f32, z: f32| frame.seen_nearer(&(to_cam * Point3::new(x, 0.0, z)), 0.005);
+        assert_eq!(at(0.0, -0.01), Some(true));
+        assert_eq!(at(0.0, 0.012), Some(false));
+        assert_eq!(at(0.0, 0.008), Some(false), "within the tolerance");
+        assert_eq!(at(3.0, 0.0), None);
     }
 
     /// The 1 cm height map of `frame` over ±0.2 m, heights −0.01 … 0.3 m.
