@@ -760,7 +760,7 @@ impl LangGrasp {
         }
         // Remember the whole object's extent for placing / handing over.
         let (centroid_world, centroid_height_m, shape) =
-            self.object_extent(&frame, &step.target, &det, &cam_to_world);
+            self.object_extent(&frame, &step.target, &det);
         // The first ranked grasp that passes the safety layer is executed.
         let arm_ws = self.arm.workspace();
         let mut first_violation = None;
@@ -883,7 +883,7 @@ impl LangGrasp {
     ) -> std::result::Result<bool, StepFailure> {
         let mut whole = det.clone();
         whole.segment.part_fallback = true;
-        let (_, _, shape) = self.object_extent(frame, &step.target, &whole, &frame.camera_to_world);
+        let (_, _, shape) = self.object_extent(frame, &step.target, &whole);
         let Some(shape) = shape else {
             return Ok(false);
         };
@@ -1032,8 +1032,8 @@ impl LangGrasp {
         frame: &RgbdFrame,
         target: &Target,
         det: &Detection,
-        cam_to_world: &Isometry3<f32>,
     ) -> (Point3<f32>, f32, Option<crate::placing::ItemShape>) {
+        let cam_to_world = &frame.camera_to_world;
         let whole = if target.part.is_some() && !det.segment.part_fallback {
             self.segmenter
                 .segment(frame, &SegmentQuery::object(target.object.clone()))
@@ -1066,7 +1066,7 @@ impl LangGrasp {
                 Some(l) => {
                     let z = 0.5 * (s.bottom_z + s.top_z);
                     s.reaching_where(l, |end, out| {
-                        hidden_beyond(frame, cam_to_world, &Point3::new(end.x, end.y, z), &out)
+                        hidden_beyond(frame, &Point3::new(end.x, end.y, z), &out)
                     })
                 }
                 None => s,
@@ -1486,13 +1486,8 @@ fn plan_release_on(
 /// seen nearer on their rays (a neighbour in front of that end) or where
 /// there is no reading; past an end the camera saw stop, it sees the
 /// surface under the item, at or beyond each point.
-fn hidden_beyond(
-    frame: &RgbdFrame,
-    cam_to_world: &Isometry3<f32>,
-    end: &Point3<f32>,
-    out: &Vector2<f32>,
-) -> bool {
-    let world_to_cam = cam_to_world.inverse();
+fn hidden_beyond(frame: &RgbdFrame, end: &Point3<f32>, out: &Vector2<f32>) -> bool {
+    let world_to_cam = frame.camera_to_world.inverse();
     let hidden = (1..=3)
         .filter(|&k| {
             let p = end + Vector3::new(out.x, out.y, 0.0) * (k as f32 * END_PROBE_STEP_M);
@@ -1818,15 +1813,9 @@ mod tests {
                 0.01
             }
         });
-        let cam = frame.camera_to_world;
         let z = 0.016;
         let hidden = |x: f32, out: f32| {
-            hidden_beyond(
-                &frame,
-                &cam,
-                &Point3::new(x, 0.0, z),
-                &Vector2::new(out, 0.0),
-            )
+            hidden_beyond(&frame, &Point3::new(x, 0.0, z), &Vector2::new(out, 0.0))
         };
         assert!(hidden(0.04, 1.0));
         assert!(!hidden(-0.04, -1.0));
