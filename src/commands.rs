@@ -10,7 +10,7 @@ use langgrasp::core::pipeline::{ExecutionReport, StepOutcome};
 use langgrasp::core::reference::RecordingArm;
 use langgrasp::core::{
     Action, CameraInfo, Dialogue, Grasp, IntentParser, LangGrasp, Mask, PartSegmenter,
-    PipelineEvent, Plan, RgbdFrame, SceneContext, catalog,
+    PipelineEvent, Plan, RgbdFrame, SceneContext, TurnReason, catalog,
 };
 use langgrasp::llm::chat::{ChatConfig, ChatIntentParser};
 use langgrasp::llm::commonsense::CommonsenseParser;
@@ -80,10 +80,16 @@ fn print_event(e: &PipelineEvent) {
             object,
             part,
             yaw_deg,
+            why,
             ..
-        } => eprintln!(
-            "    the {part} was not in view: turned the {object} by {yaw_deg:.0}° to look again"
-        ),
+        } => {
+            let seen = match why {
+                TurnReason::PartNotInView => format!("the {part} was not in view"),
+                TurnReason::NotHeldOnPart => format!("no grasp on the {part} held"),
+                _ => format!("no grasp on the {part} as it lay"),
+            };
+            eprintln!("    {seen}: turned the {object} by {yaw_deg:.0}° to look again")
+        }
         _ => {}
     }
 }

@@ -93,3 +93,119 @@ fn a_mug_with_its_handle_out_of_view_is_turned_round_to_find_it() {
     let failure = report.steps[0].failure().expect("grasped without the turn");
     assert!(failure.to_string().contains("wrong part"), "{failure}");
 }
+
+/// The mug of `cabinet-simple-05` at two more of its trials' seeds: its
+/// handle in view, but not graspable as the mug stands (seed 10014: a
+/// sliver of the handle seen past the body, too few points to sample;
+/// seed 19014: the handle seen, every grasp on it touching the body or
+/// closing on nothing). The pipeline turns the mug, looks again and holds
+/// it by the handle; with the turn switched off the step fails with no
+/// grasp found.
+#[test]
+fn a_mug_whose_handle_cannot_be_grasped_as_it_stands_is_turned() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"pick up the mug by the handle","steps":[
+        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}}]}"#,
+    )
+    .unwrap();
+    for seed in [10014u64, 19014] {
+        let spec = SceneSpec::with_objects(
+            SceneKind::Cabinet,
+            seed,
+            ["pen", "scissors", "sponge", "mug", "apple", "vase", "mouse"],
+        );
+        let why = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let seen = why.clone();
+        let observer = move |e: &langgrasp_core::PipelineEvent| {
+            if let langgrasp_core::PipelineEvent::TurnedForPart { why, .. } = e {
+                seen.lock().unwrap().push(*why);
+            }
+        };
+        let session = SimSession::with_observer(
+            &Config::default(),
+            &spec,
+            SimSession::offline_parser(),
+            Some(Box::new(observer)),
+        )
+        .unwrap();
+        let report = session.execute(&plan).unwrap();
+        assert!(
+            report.success(),
+            "seed {seed}: {:?}",
+            report.steps[0].outcome
+        );
+        assert_eq!(
+            *why.lock().unwrap(),
+            [langgrasp_core::TurnReason::NoGraspOnPart],
+            "seed {seed}"
+        );
+        assert!(session.world.events().iter().any(|e| matches!(e,
+            langgrasp::sim::WorldEvent::Grasped { object, part, .. } if object == "mug" && part == "handle")));
+
+        let mut config = Config::default();
+        config.pipeline.turn_for_hidden_part = false;
+        let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
+        let report = session.execute(&plan).unwrap();
+        let failure = report.steps[0].failure().expect("grasped without the turn");
+        assert!(
+            failure.to_string().contains("no grasp"),
+            "seed {seed}: {failure}"
+        );
+    }
+}
+
+/// A mug on the table (the public benchmark's `table-ordinary-01`, "I am a
+/// bit thirsty", at two of its trials' seeds) with its handle in view, but
+/// every grasp tried on it as the mug stands fails to hold it (seed 5015:
+/// the fingers close on the body; seed 6015: they slip). The pipeline then
+/// turns the mug once, looks again, holds it by the handle and hands it
+/// over; with the turn switched off the step fails as the arm reported.
+#[test]
+fn a_mug_whose_handle_does_not_hold_as_it_stands_is_turned() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"hand the user the mug","steps":[
+        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}},
+        {"step":2,"action":"handover","target":{"object":"mug"},"destination":{"place":"user"}}]}"#,
+    )
+    .unwrap();
+    for (seed, refused) in [(5015u64, "wrong part"), (6015, "slipped")] {
+        let spec = SceneSpec::with_objects(
+            SceneKind::Table,
+            seed,
+            ["pen", "mug", "banana", "hammer", "scissors", "apple"],
+        );
+        let why = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let seen = why.clone();
+        let observer = move |e: &langgrasp_core::PipelineEvent| {
+            if let langgrasp_core::PipelineEvent::TurnedForPart { why, .. } = e {
+                seen.lock().unwrap().push(*why);
+            }
+        };
+        let session = SimSession::with_observer(
+            &Config::default(),
+            &spec,
+            SimSession::offline_parser(),
+            Some(Box::new(observer)),
+        )
+        .unwrap();
+        let report = session.execute(&plan).unwrap();
+        assert!(report.success(), "seed {seed}: {:?}", report.steps);
+        assert_eq!(
+            *why.lock().unwrap(),
+            [langgrasp_core::TurnReason::NotHeldOnPart],
+            "seed {seed}"
+        );
+        assert!(session.world.events().iter().any(|e| matches!(e,
+            langgrasp::sim::WorldEvent::Grasped { object, part, .. } if object == "mug" && part == "handle")));
+
+        let mut config = Config::default();
+        config.pipeline.turn_for_hidden_part = false;
+        let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
+        let report = session.execute(&plan).unwrap();
+        let failure = report.steps[0].failure().expect("held without the turn");
+        assert!(
+            failure.to_string().contains(refused),
+            "seed {seed}: {failure}"
+        );
+    }
+}

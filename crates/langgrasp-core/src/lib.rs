@@ -55,7 +55,7 @@ pub use intent::IntentParser;
 pub use labels::{GroundTruth, InstanceLabel, PartLabel};
 pub use localize::{Localization, Localizer};
 pub use mask::{Mask, PixelBox};
-pub use pipeline::{LangGrasp, LangGraspBuilder, PipelineConfig, PipelineEvent};
+pub use pipeline::{LangGrasp, LangGraspBuilder, PipelineConfig, PipelineEvent, TurnReason};
 pub use plan::{Action, Destination, Plan, PlanErrors, PlanViolation, Step, Target};
 pub use segment::{PartSegmenter, Segment, SegmentQuery};
 

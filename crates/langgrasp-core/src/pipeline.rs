@@ -85,7 +85,11 @@ pub struct PipelineConfig {
     /// 15 cm) turned a quarter, three eighths or half a turn about the
     /// vertical, whichever the seen space leaves room for, and look again;
     /// once per step. Off, or when no turn fits, the step goes on with
-    /// `part_fallback`.
+    /// `part_fallback`. The same turn is made, once, when the part is in
+    /// view but the detector finds no grasp on it as the object lies (a
+    /// handle seen edge-on, a few points of it, or a neighbour in the
+    /// hand's way), or every grasp tried on it closed without holding it:
+    /// without it the step would fail there.
     pub turn_for_hidden_part: bool,
 }
 
@@ -104,6 +108,22 @@ impl Default for PipelineConfig {
             turn_for_hidden_part: true,
         }
     }
+}
+
+/// Why the pipeline turned an object before grasping it by a part (see
+/// [`PipelineConfig::turn_for_hidden_part`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TurnReason {
+    /// The part was not in view: only the rest of the object was found.
+    PartNotInView,
+    /// The part was in view, but the detector found no collision-free grasp
+    /// on it as the object lay (too little of it seen, or the hand had no
+    /// room there).
+    NoGraspOnPart,
+    /// Grasps on the part were tried and none held it: each slipped,
+    /// closed on nothing or on another part.
+    NotHeldOnPart,
 }
 
 /// Something the pipeline did, for progress displays and logs.
@@ -152,8 +172,9 @@ pub enum PipelineEvent {
         /// Grasps found.
         count: usize,
     },
-    /// The part asked for was not in view: the object was picked up and
-    /// set down turned about the vertical, to look at it again.
+    /// The part asked for was not in view, or no grasp on it was found as
+    /// the object lay: the object was picked up and set down turned about
+    /// the vertical, to look at it again.
     TurnedForPart {
         /// Step number.
         step: u32,
@@ -163,6 +184,8 @@ pub enum PipelineEvent {
         part: String,
         /// The turn, degrees counter-clockwise seen from above.
         yaw_deg: f32,
+        /// Why it was turned.
+        why: TurnReason,
     },
     /// A command is being sent to the arm.
     ArmCommand {
@@ -434,6 +457,24 @@ struct Aim<'a> {
     only: Option<&'a dyn Fn(&Held) -> bool>,
 }
 
+/// Whether a grasp step that failed as `f` could go on after turning the
+/// object: no grasp found on the part, or every grasp tried on it closed
+/// without holding it (what a gripper's width feedback shows).
+fn turn_reason(f: &StepFailure) -> Option<TurnReason> {
+    match (&f.stage, &f.error) {
+        (Stage::Detect, Error::NoGrasp { .. }) => Some(TurnReason::NoGraspOnPart),
+        (
+            Stage::Arm,
+            Error::ArmFailed {
+                failure:
+                    ArmFailure::Slipped | ArmFailure::MissedTarget | ArmFailure::WrongPart { .. },
+                ..
+            },
+        ) => Some(TurnReason::NotHeldOnPart),
+        _ => None,
+    }
+}
+
 fn fail(stage: Stage, error: Error) -> StepFailure {
     StepFailure {
         stage,
@@ -667,13 +708,15 @@ impl LangGrasp {
     ) -> std::result::Result<StepResult, StepFailure> {
         let mut frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
         let mut det = self.locate(step.step, &frame, &step.target)?;
-        if det.segment.part_fallback
-            && step.target.part.is_some()
-            && self.config.turn_for_hidden_part
-            && self.turn_for_part(step, &frame, &det, held)?
+        let may_turn = step.target.part.is_some() && self.config.turn_for_hidden_part;
+        let mut turned = false;
+        if may_turn
+            && det.segment.part_fallback
+            && self.turn_for_part(step, &frame, &det, held, TurnReason::PartNotInView)?
         {
             // a fresh look at the turned object (once: if the part is still
             // not in view, the whole object is grasped)
+            turned = true;
             frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
             det = self.locate(step.step, &frame, &step.target)?;
         }
@@ -682,20 +725,50 @@ impl LangGrasp {
             Some(Action::Place) => GraspPurpose::Place,
             _ => GraspPurpose::Pick,
         };
-        let aim = Aim {
+        let aim = || Aim {
             part: step.target.part.clone(),
             purpose,
             only: None,
         };
-        self.grasp_seen(step, aim, frame, det, held)?
-            .ok_or_else(|| {
-                fail(
-                    Stage::Detect,
-                    Error::NoGrasp {
-                        reason: "no grasp was tried".into(),
-                    },
-                )
-            })
+        let found_part = !det.segment.part_fallback;
+        let grasped = match self.grasp_seen(step, aim(), frame, det, held) {
+            // the part in view but no grasp on it as the object lies, or
+            // none that held: the whole object turned (once), and a fresh
+            // look
+            Err(f) if may_turn && !turned && found_part && turn_reason(&f).is_some() => {
+                let (Some(seen), Some(why)) = (f.detection.as_deref(), turn_reason(&f)) else {
+                    return Err(f);
+                };
+                let whole = Target {
+                    part: None,
+                    ..step.target.clone()
+                };
+                // (after grasps that closed on the item, a fresh look: they
+                // may have nudged it)
+                let frame = match why {
+                    TurnReason::NoGraspOnPart => seen.frame.clone(),
+                    _ => camera.capture().map_err(|e| fail(Stage::Capture, e))?,
+                };
+                let Ok(det) = self.locate(step.step, &frame, &whole) else {
+                    return Err(f);
+                };
+                if !self.turn_for_part(step, &frame, &det, held, why)? {
+                    return Err(f);
+                }
+                let frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+                let det = self.locate(step.step, &frame, &step.target)?;
+                self.grasp_seen(step, aim(), frame, det, held)
+            }
+            other => other,
+        };
+        grasped?.ok_or_else(|| {
+            fail(
+                Stage::Detect,
+                Error::NoGrasp {
+                    reason: "no grasp was tried".into(),
+                },
+            )
+        })
     }
 
     /// Detects grasps on what `det` found in `frame`, executes the best safe
@@ -880,6 +953,7 @@ impl LangGrasp {
         frame: &RgbdFrame,
         det: &Detection,
         held: &mut Option<Held>,
+        why: TurnReason,
     ) -> std::result::Result<bool, StepFailure> {
         let mut whole = det.clone();
         whole.segment.part_fallback = true;
@@ -964,6 +1038,7 @@ impl LangGrasp {
                 object: step.target.object.clone(),
                 part: step.target.part.clone().unwrap_or_default(),
                 yaw_deg: turn.euler_angles().2.to_degrees(),
+                why,
             });
         }
         Ok(true)

@@ -286,7 +286,8 @@ fn an_arm_failure_stops_the_plan() {
         ok_seg(),
         Vector3::zeros(),
     );
-    r.arm.fail_next(ArmFailure::Slipped);
+    r.arm
+        .fail_next(ArmFailure::Collision { with: "mug".into() });
     let report =
         r.lg.execute(&hammer_handover(), &scene(), &frame())
             .unwrap();
@@ -295,7 +296,7 @@ fn an_arm_failure_stops_the_plan() {
     assert!(matches!(
         f.error,
         Error::ArmFailed {
-            failure: ArmFailure::Slipped,
+            failure: ArmFailure::Collision { .. },
             ..
         }
     ));
@@ -309,6 +310,64 @@ fn an_arm_failure_stops_the_plan() {
     assert!(!f.grasps.is_empty());
     // the failed grasp and then a stop; never the handover
     let names: Vec<_> = r.arm.commands().iter().map(|c| c.name()).collect();
+    assert_eq!(names, ["grasp", "stop"]);
+}
+
+#[test]
+fn a_part_grasp_that_slips_turns_the_object_once_and_looks_again() {
+    let r = rig(
+        ReplayParser::plan(hammer_handover()),
+        ok_seg(),
+        Vector3::zeros(),
+    );
+    r.arm.fail_next(ArmFailure::Slipped);
+    let report =
+        r.lg.execute(&hammer_handover(), &scene(), &frame())
+            .unwrap();
+    let names: Vec<_> = r.arm.commands().iter().map(|c| c.name()).collect();
+    let events = r.events.lock().unwrap().clone();
+    let turns: Vec<_> = events
+        .iter()
+        .filter_map(|e| match e {
+            PipelineEvent::TurnedForPart { why, .. } => Some(*why),
+            _ => None,
+        })
+        .collect();
+    // the slipped grasp on the head; the whole hammer picked up and set
+    // down turned; a fresh look, the head held, and the handover
+    assert!(report.success(), "{:?}", report.first_failure());
+    assert_eq!(names, ["grasp", "grasp", "place", "grasp", "handover"]);
+    assert_eq!(turns, [TurnReason::NotHeldOnPart]);
+
+    // with the turn switched off the slip ends the step
+    let arm = Arc::new(RecordingArm::new(Workspace::default()));
+    let lg = LangGrasp::builder()
+        .parser(ReplayParser::plan(hammer_handover()))
+        .segmenter(ok_seg())
+        .localizer(MaskPixels)
+        .detector(CentroidDetector {
+            offset_m: Vector3::zeros(),
+            seen: Arc::new(Mutex::new(Vec::new())),
+        })
+        .arm(arm.clone())
+        .config(PipelineConfig {
+            turn_for_hidden_part: false,
+            ..PipelineConfig::default()
+        })
+        .build()
+        .unwrap();
+    arm.fail_next(ArmFailure::Slipped);
+    let report = lg.execute(&hammer_handover(), &scene(), &frame()).unwrap();
+    let (step, f) = report.first_failure().unwrap();
+    assert_eq!((step.step, f.stage), (2, Stage::Arm));
+    assert!(matches!(
+        f.error,
+        Error::ArmFailed {
+            failure: ArmFailure::Slipped,
+            ..
+        }
+    ));
+    let names: Vec<_> = arm.commands().iter().map(|c| c.name()).collect();
     assert_eq!(names, ["grasp", "stop"]);
 }
 
