@@ -209,3 +209,46 @@ fn a_mug_whose_handle_does_not_hold_as_it_stands_is_turned() {
         );
     }
 }
+
+/// `cabinet-simple-05` at seed 14014: the mug's handle is out of view, so
+/// the mug is turned; the handle is then in view but every grasp tried on
+/// it slips, so the mug is turned again (`max_part_turns` = 2) and held by
+/// the handle. With one turn allowed the step ends in the slip.
+#[test]
+fn a_second_turn_follows_a_handle_that_slips_after_the_first() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"pick up the mug by the handle","steps":[
+        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}}]}"#,
+    )
+    .unwrap();
+    let spec = SceneSpec::with_objects(
+        SceneKind::Cabinet,
+        14014,
+        ["pen", "scissors", "sponge", "mug", "apple", "vase", "mouse"],
+    );
+    let why = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let seen = why.clone();
+    let observer = move |e: &langgrasp_core::PipelineEvent| {
+        if let langgrasp_core::PipelineEvent::TurnedForPart { why, .. } = e {
+            seen.lock().unwrap().push(*why);
+        }
+    };
+    let session = SimSession::with_observer(
+        &Config::default(),
+        &spec,
+        SimSession::offline_parser(),
+        Some(Box::new(observer)),
+    )
+    .unwrap();
+    let report = session.execute(&plan).unwrap();
+    assert!(report.success(), "{:?}", report.steps[0].outcome);
+    use langgrasp_core::TurnReason::{NotHeldOnPart, PartNotInView};
+    assert_eq!(*why.lock().unwrap(), [PartNotInView, NotHeldOnPart]);
+
+    let mut config = Config::default();
+    config.pipeline.max_part_turns = 1;
+    let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
+    let report = session.execute(&plan).unwrap();
+    let failure = report.steps[0].failure().expect("held after one turn");
+    assert!(failure.to_string().contains("slipped"), "{failure}");
+}

@@ -83,14 +83,21 @@ pub struct PipelineConfig {
     /// turned away from the camera, or hidden behind its own body), first
     /// pick the whole object up, set it down near where it stood (within
     /// 15 cm) turned a quarter, three eighths or half a turn about the
-    /// vertical, whichever the seen space leaves room for, and look again;
-    /// once per step. Off, or when no turn fits, the step goes on with
-    /// `part_fallback`. The same turn is made, once, when the part is in
-    /// view but the detector finds no grasp on it as the object lies (a
-    /// handle seen edge-on, a few points of it, or a neighbour in the
-    /// hand's way), or every grasp tried on it closed without holding it:
-    /// without it the step would fail there.
+    /// vertical, whichever the seen space leaves room for, and look again.
+    /// Off, or when no turn fits, the step goes on with `part_fallback`.
+    /// The same turn is made when the part is in view but the detector
+    /// finds no grasp on it as the object lies (a handle seen edge-on, a few
+    /// points of it, or a neighbour in the hand's way), or every grasp tried
+    /// on it closed without holding it: without it the step would fail
+    /// there. At most `max_part_turns` turns a step.
     pub turn_for_hidden_part: bool,
+    /// Most turns (see `turn_for_hidden_part`) one grasp step makes: a part
+    /// in view after a turn but still not graspable, or not held, gets
+    /// another look after a further one (a part still not in view after a
+    /// turn is not turned again: the whole object is grasped). Each turn
+    /// for a part in view only follows a failure that would otherwise end
+    /// the step. 0 turns nothing.
+    pub max_part_turns: usize,
 }
 
 impl Default for PipelineConfig {
@@ -106,6 +113,7 @@ impl Default for PipelineConfig {
             part_fallback: true,
             max_grasp_attempts: 3,
             turn_for_hidden_part: true,
+            max_part_turns: 2,
         }
     }
 }
@@ -708,15 +716,17 @@ impl LangGrasp {
     ) -> std::result::Result<StepResult, StepFailure> {
         let mut frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
         let mut det = self.locate(step.step, &frame, &step.target)?;
-        let may_turn = step.target.part.is_some() && self.config.turn_for_hidden_part;
-        let mut turned = false;
+        let may_turn = step.target.part.is_some()
+            && self.config.turn_for_hidden_part
+            && self.config.max_part_turns > 0;
+        let mut turns = 0usize;
         if may_turn
             && det.segment.part_fallback
             && self.turn_for_part(step, &frame, &det, held, TurnReason::PartNotInView)?
         {
-            // a fresh look at the turned object (once: if the part is still
-            // not in view, the whole object is grasped)
-            turned = true;
+            // a fresh look at the turned object (if the part is still not in
+            // view, the whole object is grasped)
+            turns += 1;
             frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
             det = self.locate(step.step, &frame, &step.target)?;
         }
@@ -730,36 +740,42 @@ impl LangGrasp {
             purpose,
             only: None,
         };
-        let found_part = !det.segment.part_fallback;
-        let grasped = match self.grasp_seen(step, aim(), frame, det, held) {
-            // the part in view but no grasp on it as the object lies, or
-            // none that held: the whole object turned (once), and a fresh
-            // look
-            Err(f) if may_turn && !turned && found_part && turn_reason(&f).is_some() => {
-                let (Some(seen), Some(why)) = (f.detection.as_deref(), turn_reason(&f)) else {
-                    return Err(f);
-                };
-                let whole = Target {
-                    part: None,
-                    ..step.target.clone()
-                };
-                // (after grasps that closed on the item, a fresh look: they
-                // may have nudged it)
-                let frame = match why {
-                    TurnReason::NoGraspOnPart => seen.frame.clone(),
-                    _ => camera.capture().map_err(|e| fail(Stage::Capture, e))?,
-                };
-                let Ok(det) = self.locate(step.step, &frame, &whole) else {
-                    return Err(f);
-                };
-                if !self.turn_for_part(step, &frame, &det, held, why)? {
-                    return Err(f);
+        let grasped = loop {
+            let found_part = !det.segment.part_fallback;
+            match self.grasp_seen(step, aim(), frame, det, held) {
+                // the part in view but no grasp on it as the object lies, or
+                // none that held: the whole object turned, and a fresh look
+                Err(f)
+                    if may_turn
+                        && turns < self.config.max_part_turns
+                        && found_part
+                        && turn_reason(&f).is_some() =>
+                {
+                    let (Some(seen), Some(why)) = (f.detection.as_deref(), turn_reason(&f)) else {
+                        return Err(f);
+                    };
+                    let whole = Target {
+                        part: None,
+                        ..step.target.clone()
+                    };
+                    // (after grasps that closed on the item, a fresh look:
+                    // they may have nudged it)
+                    let seen_frame = match why {
+                        TurnReason::NoGraspOnPart => seen.frame.clone(),
+                        _ => camera.capture().map_err(|e| fail(Stage::Capture, e))?,
+                    };
+                    let Ok(whole_det) = self.locate(step.step, &seen_frame, &whole) else {
+                        return Err(f);
+                    };
+                    if !self.turn_for_part(step, &seen_frame, &whole_det, held, why)? {
+                        return Err(f);
+                    }
+                    turns += 1;
+                    frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+                    det = self.locate(step.step, &frame, &step.target)?;
                 }
-                let frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
-                let det = self.locate(step.step, &frame, &step.target)?;
-                self.grasp_seen(step, aim(), frame, det, held)
+                other => break other,
             }
-            other => other,
         };
         grasped?.ok_or_else(|| {
             fail(
