@@ -180,9 +180,9 @@ pub enum PipelineEvent {
         /// Grasps found.
         count: usize,
     },
-    /// The part asked for was not in view, or no grasp on it was found as
-    /// the object lay: the object was picked up and set down turned about
-    /// the vertical, to look at it again.
+    /// The part asked for was not in view, or could not be held as the
+    /// object lay (see [`TurnReason`]): the object was picked up and set
+    /// down turned about the vertical, to look at it again.
     TurnedForPart {
         /// Step number.
         step: u32,
@@ -742,40 +742,41 @@ impl LangGrasp {
         };
         let grasped = loop {
             let found_part = !det.segment.part_fallback;
-            match self.grasp_seen(step, aim(), frame, det, held) {
-                // the part in view but no grasp on it as the object lies, or
-                // none that held: the whole object turned, and a fresh look
-                Err(f)
-                    if may_turn
-                        && turns < self.config.max_part_turns
-                        && found_part
-                        && turn_reason(&f).is_some() =>
-                {
-                    let (Some(seen), Some(why)) = (f.detection.as_deref(), turn_reason(&f)) else {
-                        return Err(f);
-                    };
-                    let whole = Target {
-                        part: None,
-                        ..step.target.clone()
-                    };
-                    // (after grasps that closed on the item, a fresh look:
-                    // they may have nudged it)
-                    let seen_frame = match why {
-                        TurnReason::NoGraspOnPart => seen.frame.clone(),
-                        _ => camera.capture().map_err(|e| fail(Stage::Capture, e))?,
-                    };
-                    let Ok(whole_det) = self.locate(step.step, &seen_frame, &whole) else {
-                        return Err(f);
-                    };
-                    if !self.turn_for_part(step, &seen_frame, &whole_det, held, why)? {
-                        return Err(f);
-                    }
-                    turns += 1;
-                    frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
-                    det = self.locate(step.step, &frame, &step.target)?;
+            let result = self.grasp_seen(step, aim(), frame, det, held);
+            // the part in view but no grasp on it as the object lies, or
+            // none that held: the whole object turned, and a fresh look
+            let retry = match &result {
+                Err(f) if may_turn && turns < self.config.max_part_turns && found_part => {
+                    turn_reason(f)
                 }
-                other => break other,
+                _ => None,
+            };
+            let (why, f) = match (retry, result) {
+                (Some(why), Err(f)) => (why, f),
+                (_, other) => break other,
+            };
+            let Some(seen) = f.detection.as_deref() else {
+                return Err(f);
+            };
+            let whole = Target {
+                part: None,
+                ..step.target.clone()
+            };
+            // (after grasps that closed on the item, a fresh look: they may
+            // have nudged it)
+            let seen_frame = match why {
+                TurnReason::NoGraspOnPart => seen.frame.clone(),
+                _ => camera.capture().map_err(|e| fail(Stage::Capture, e))?,
+            };
+            let Ok(whole_det) = self.locate(step.step, &seen_frame, &whole) else {
+                return Err(f);
+            };
+            if !self.turn_for_part(step, &seen_frame, &whole_det, held, why)? {
+                return Err(f);
             }
+            turns += 1;
+            frame = camera.capture().map_err(|e| fail(Stage::Capture, e))?;
+            det = self.locate(step.step, &frame, &step.target)?;
         };
         grasped?.ok_or_else(|| {
             fail(
