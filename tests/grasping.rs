@@ -1,9 +1,12 @@
 //! Grasps in the simulated world that used to fail, kept holding.
 
 use langgrasp::config::Config;
+use langgrasp::core::pipeline::ExecutionReport;
 use langgrasp::session::SimSession;
-use langgrasp::sim::SceneSpec;
-use langgrasp_core::{Plan, SceneKind};
+use langgrasp::sim::{SceneSpec, WorldEvent};
+use langgrasp_core::TurnReason::{NoGraspOnPart, NotHeldOnPart, PartNotInView};
+use langgrasp_core::{PipelineEvent, Plan, SceneKind, TurnReason};
+use std::sync::{Arc, Mutex};
 
 /// A roll of tape on a cabinet shelf just behind a mug (the scenes of the
 /// public benchmark's `cabinet-ordinary-04`, at the seeds its end-to-end
@@ -38,6 +41,76 @@ fn a_roll_of_tape_behind_a_mug_is_pinched_across_its_wall() {
     }
 }
 
+/// Runs `plan` in the scene `spec` with `config`, recording each turn the
+/// pipeline made for a part: why, and by how many degrees.
+fn run_recording_turns(
+    config: &Config,
+    spec: &SceneSpec,
+    plan: &Plan,
+) -> (SimSession, ExecutionReport, Vec<(TurnReason, f32)>) {
+    let turns = Arc::new(Mutex::new(Vec::new()));
+    let seen = turns.clone();
+    let observer = move |e: &PipelineEvent| {
+        if let PipelineEvent::TurnedForPart { why, yaw_deg, .. } = e {
+            seen.lock().unwrap().push((*why, *yaw_deg));
+        }
+    };
+    let session = SimSession::with_observer(
+        config,
+        spec,
+        SimSession::offline_parser(),
+        Some(Box::new(observer)),
+    )
+    .unwrap();
+    let report = session.execute(plan).unwrap();
+    let turns = turns.lock().unwrap().clone();
+    (session, report, turns)
+}
+
+/// The reasons of `turns`, in order.
+fn reasons(turns: &[(TurnReason, f32)]) -> Vec<TurnReason> {
+    turns.iter().map(|t| t.0).collect()
+}
+
+/// Whether the mug was ever held by its handle in `session`'s world.
+fn held_by_the_handle(session: &SimSession) -> bool {
+    session.world.events().iter().any(|e| {
+        matches!(e, WorldEvent::Grasped { object, part, .. } if object == "mug" && part == "handle")
+    })
+}
+
+/// "Pick up the mug by the handle" (`cabinet-simple-05`).
+fn mug_by_the_handle() -> Plan {
+    Plan::from_json(
+        r#"{"version":1,"task":"pick up the mug by the handle","steps":[
+        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}}]}"#,
+    )
+    .unwrap()
+}
+
+/// The cabinet shelf of `cabinet-simple-05` at `seed`.
+fn mug_shelf(seed: u64) -> SceneSpec {
+    SceneSpec::with_objects(
+        SceneKind::Cabinet,
+        seed,
+        ["pen", "scissors", "sponge", "mug", "apple", "vase", "mouse"],
+    )
+}
+
+/// The same run with the turn switched off (`turn_for_hidden_part`) or
+/// allowed `max_part_turns` times: the first step's failure, as text.
+fn first_step_failure(spec: &SceneSpec, plan: &Plan, turn: bool, max_part_turns: usize) -> String {
+    let mut config = Config::default();
+    config.pipeline.turn_for_hidden_part = turn;
+    config.pipeline.max_part_turns = max_part_turns;
+    let session = SimSession::new(&config, spec, SimSession::offline_parser()).unwrap();
+    let report = session.execute(plan).unwrap();
+    report.steps[0]
+        .failure()
+        .map(|f| f.to_string())
+        .unwrap_or_else(|| panic!("the step did not fail: {:?}", report.steps[0].outcome))
+}
+
 /// A mug on a cabinet shelf with its handle turned to the back wall,
 /// hidden behind its own body (the public benchmark's `cabinet-simple-05`,
 /// "pick up the mug by the handle", at the seed its first trial draws).
@@ -47,51 +120,23 @@ fn a_roll_of_tape_behind_a_mug_is_pinched_across_its_wall() {
 /// that as the wrong part.
 #[test]
 fn a_mug_with_its_handle_out_of_view_is_turned_round_to_find_it() {
-    let plan = Plan::from_json(
-        r#"{"version":1,"task":"pick up the mug by the handle","steps":[
-        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}}]}"#,
-    )
-    .unwrap();
-    let spec = SceneSpec::with_objects(
-        SceneKind::Cabinet,
-        14,
-        ["pen", "scissors", "sponge", "mug", "apple", "vase", "mouse"],
-    );
-    let turns = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let seen = turns.clone();
-    let observer = move |e: &langgrasp_core::PipelineEvent| {
-        if let langgrasp_core::PipelineEvent::TurnedForPart { yaw_deg, .. } = e {
-            seen.lock().unwrap().push(*yaw_deg);
-        }
-    };
-    let session = SimSession::with_observer(
-        &Config::default(),
-        &spec,
-        SimSession::offline_parser(),
-        Some(Box::new(observer)),
-    )
-    .unwrap();
-    let report = session.execute(&plan).unwrap();
+    let (plan, spec) = (mug_by_the_handle(), mug_shelf(14));
+    let (session, report, turns) = run_recording_turns(&Config::default(), &spec, &plan);
     assert!(report.success(), "{:?}", report.steps[0].outcome);
-    let turns = turns.lock().unwrap().clone();
-    assert_eq!(turns.len(), 1, "{turns:?}");
-    assert!(turns[0].abs() >= 89.0, "{turns:?}");
+    assert_eq!(reasons(&turns), [PartNotInView], "{turns:?}");
+    assert!(turns[0].1.abs() >= 89.0, "{turns:?}");
     // set down once (the turn), then held by the handle
-    let events = session.world.events();
-    let placed = events
+    let placed = session
+        .world
+        .events()
         .iter()
-        .filter(|e| matches!(e, langgrasp::sim::WorldEvent::Placed(p) if p.object == "mug"))
+        .filter(|e| matches!(e, WorldEvent::Placed(p) if p.object == "mug"))
         .count();
     assert_eq!(placed, 1);
-    assert!(events.iter().any(|e| matches!(e,
-        langgrasp::sim::WorldEvent::Grasped { object, part, .. } if object == "mug" && part == "handle")));
+    assert!(held_by_the_handle(&session));
 
-    let mut config = Config::default();
-    config.pipeline.turn_for_hidden_part = false;
-    let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
-    let report = session.execute(&plan).unwrap();
-    let failure = report.steps[0].failure().expect("grasped without the turn");
-    assert!(failure.to_string().contains("wrong part"), "{failure}");
+    let failure = first_step_failure(&spec, &plan, false, 2);
+    assert!(failure.contains("wrong part"), "{failure}");
 }
 
 /// The mug of `cabinet-simple-05` at two more of its trials' seeds: its
@@ -103,54 +148,20 @@ fn a_mug_with_its_handle_out_of_view_is_turned_round_to_find_it() {
 /// grasp found.
 #[test]
 fn a_mug_whose_handle_cannot_be_grasped_as_it_stands_is_turned() {
-    let plan = Plan::from_json(
-        r#"{"version":1,"task":"pick up the mug by the handle","steps":[
-        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}}]}"#,
-    )
-    .unwrap();
+    let plan = mug_by_the_handle();
     for seed in [10014u64, 19014] {
-        let spec = SceneSpec::with_objects(
-            SceneKind::Cabinet,
-            seed,
-            ["pen", "scissors", "sponge", "mug", "apple", "vase", "mouse"],
-        );
-        let why = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-        let seen = why.clone();
-        let observer = move |e: &langgrasp_core::PipelineEvent| {
-            if let langgrasp_core::PipelineEvent::TurnedForPart { why, .. } = e {
-                seen.lock().unwrap().push(*why);
-            }
-        };
-        let session = SimSession::with_observer(
-            &Config::default(),
-            &spec,
-            SimSession::offline_parser(),
-            Some(Box::new(observer)),
-        )
-        .unwrap();
-        let report = session.execute(&plan).unwrap();
+        let spec = mug_shelf(seed);
+        let (session, report, turns) = run_recording_turns(&Config::default(), &spec, &plan);
         assert!(
             report.success(),
             "seed {seed}: {:?}",
             report.steps[0].outcome
         );
-        assert_eq!(
-            *why.lock().unwrap(),
-            [langgrasp_core::TurnReason::NoGraspOnPart],
-            "seed {seed}"
-        );
-        assert!(session.world.events().iter().any(|e| matches!(e,
-            langgrasp::sim::WorldEvent::Grasped { object, part, .. } if object == "mug" && part == "handle")));
+        assert_eq!(reasons(&turns), [NoGraspOnPart], "seed {seed}");
+        assert!(held_by_the_handle(&session), "seed {seed}");
 
-        let mut config = Config::default();
-        config.pipeline.turn_for_hidden_part = false;
-        let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
-        let report = session.execute(&plan).unwrap();
-        let failure = report.steps[0].failure().expect("grasped without the turn");
-        assert!(
-            failure.to_string().contains("no grasp"),
-            "seed {seed}: {failure}"
-        );
+        let failure = first_step_failure(&spec, &plan, false, 2);
+        assert!(failure.contains("no grasp"), "seed {seed}: {failure}");
     }
 }
 
@@ -174,39 +185,13 @@ fn a_mug_whose_handle_does_not_hold_as_it_stands_is_turned() {
             seed,
             ["pen", "mug", "banana", "hammer", "scissors", "apple"],
         );
-        let why = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-        let seen = why.clone();
-        let observer = move |e: &langgrasp_core::PipelineEvent| {
-            if let langgrasp_core::PipelineEvent::TurnedForPart { why, .. } = e {
-                seen.lock().unwrap().push(*why);
-            }
-        };
-        let session = SimSession::with_observer(
-            &Config::default(),
-            &spec,
-            SimSession::offline_parser(),
-            Some(Box::new(observer)),
-        )
-        .unwrap();
-        let report = session.execute(&plan).unwrap();
+        let (session, report, turns) = run_recording_turns(&Config::default(), &spec, &plan);
         assert!(report.success(), "seed {seed}: {:?}", report.steps);
-        assert_eq!(
-            *why.lock().unwrap(),
-            [langgrasp_core::TurnReason::NotHeldOnPart],
-            "seed {seed}"
-        );
-        assert!(session.world.events().iter().any(|e| matches!(e,
-            langgrasp::sim::WorldEvent::Grasped { object, part, .. } if object == "mug" && part == "handle")));
+        assert_eq!(reasons(&turns), [NotHeldOnPart], "seed {seed}");
+        assert!(held_by_the_handle(&session), "seed {seed}");
 
-        let mut config = Config::default();
-        config.pipeline.turn_for_hidden_part = false;
-        let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
-        let report = session.execute(&plan).unwrap();
-        let failure = report.steps[0].failure().expect("held without the turn");
-        assert!(
-            failure.to_string().contains(refused),
-            "seed {seed}: {failure}"
-        );
+        let failure = first_step_failure(&spec, &plan, false, 2);
+        assert!(failure.contains(refused), "seed {seed}: {failure}");
     }
 }
 
@@ -216,39 +201,12 @@ fn a_mug_whose_handle_does_not_hold_as_it_stands_is_turned() {
 /// the handle. With one turn allowed the step ends in the slip.
 #[test]
 fn a_second_turn_follows_a_handle_that_slips_after_the_first() {
-    let plan = Plan::from_json(
-        r#"{"version":1,"task":"pick up the mug by the handle","steps":[
-        {"step":1,"action":"grasp","target":{"object":"mug","part":"handle"}}]}"#,
-    )
-    .unwrap();
-    let spec = SceneSpec::with_objects(
-        SceneKind::Cabinet,
-        14014,
-        ["pen", "scissors", "sponge", "mug", "apple", "vase", "mouse"],
-    );
-    let why = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let seen = why.clone();
-    let observer = move |e: &langgrasp_core::PipelineEvent| {
-        if let langgrasp_core::PipelineEvent::TurnedForPart { why, .. } = e {
-            seen.lock().unwrap().push(*why);
-        }
-    };
-    let session = SimSession::with_observer(
-        &Config::default(),
-        &spec,
-        SimSession::offline_parser(),
-        Some(Box::new(observer)),
-    )
-    .unwrap();
-    let report = session.execute(&plan).unwrap();
+    let (plan, spec) = (mug_by_the_handle(), mug_shelf(14014));
+    let (session, report, turns) = run_recording_turns(&Config::default(), &spec, &plan);
     assert!(report.success(), "{:?}", report.steps[0].outcome);
-    use langgrasp_core::TurnReason::{NotHeldOnPart, PartNotInView};
-    assert_eq!(*why.lock().unwrap(), [PartNotInView, NotHeldOnPart]);
+    assert_eq!(reasons(&turns), [PartNotInView, NotHeldOnPart]);
+    assert!(held_by_the_handle(&session));
 
-    let mut config = Config::default();
-    config.pipeline.max_part_turns = 1;
-    let session = SimSession::new(&config, &spec, SimSession::offline_parser()).unwrap();
-    let report = session.execute(&plan).unwrap();
-    let failure = report.steps[0].failure().expect("held after one turn");
-    assert!(failure.to_string().contains("slipped"), "{failure}");
+    let failure = first_step_failure(&spec, &plan, true, 1);
+    assert!(failure.contains("slipped"), "{failure}");
 }
