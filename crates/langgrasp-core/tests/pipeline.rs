@@ -112,6 +112,15 @@ struct Rig {
 }
 
 fn rig(parser: ReplayParser, seg: SquareSegmenter, offset_m: Vector3<f32>) -> Rig {
+    rig_with(parser, seg, offset_m, PipelineConfig::default())
+}
+
+fn rig_with(
+    parser: ReplayParser,
+    seg: SquareSegmenter,
+    offset_m: Vector3<f32>,
+    config: PipelineConfig,
+) -> Rig {
     let arm = Arc::new(RecordingArm::new(Workspace::default()));
     let events = Arc::new(Mutex::new(Vec::new()));
     let intents = Arc::new(Mutex::new(Vec::new()));
@@ -125,6 +134,7 @@ fn rig(parser: ReplayParser, seg: SquareSegmenter, offset_m: Vector3<f32>) -> Ri
             seen: intents.clone(),
         })
         .arm(arm.clone())
+        .config(config)
         .observer(move |e| ev.lock().unwrap().push(e.clone()))
         .build()
         .unwrap();
@@ -340,24 +350,19 @@ fn a_part_grasp_that_slips_turns_the_object_once_and_looks_again() {
     assert_eq!(turns, [TurnReason::NotHeldOnPart]);
 
     // with the turn switched off the slip ends the step
-    let arm = Arc::new(RecordingArm::new(Workspace::default()));
-    let lg = LangGrasp::builder()
-        .parser(ReplayParser::plan(hammer_handover()))
-        .segmenter(ok_seg())
-        .localizer(MaskPixels)
-        .detector(CentroidDetector {
-            offset_m: Vector3::zeros(),
-            seen: Arc::new(Mutex::new(Vec::new())),
-        })
-        .arm(arm.clone())
-        .config(PipelineConfig {
+    let r = rig_with(
+        ReplayParser::plan(hammer_handover()),
+        ok_seg(),
+        Vector3::zeros(),
+        PipelineConfig {
             turn_for_hidden_part: false,
             ..PipelineConfig::default()
-        })
-        .build()
-        .unwrap();
-    arm.fail_next(ArmFailure::Slipped);
-    let report = lg.execute(&hammer_handover(), &scene(), &frame()).unwrap();
+        },
+    );
+    r.arm.fail_next(ArmFailure::Slipped);
+    let report =
+        r.lg.execute(&hammer_handover(), &scene(), &frame())
+            .unwrap();
     let (step, f) = report.first_failure().unwrap();
     assert_eq!((step.step, f.stage), (2, Stage::Arm));
     assert!(matches!(
@@ -367,7 +372,7 @@ fn a_part_grasp_that_slips_turns_the_object_once_and_looks_again() {
             ..
         }
     ));
-    let names: Vec<_> = arm.commands().iter().map(|c| c.name()).collect();
+    let names: Vec<_> = r.arm.commands().iter().map(|c| c.name()).collect();
     assert_eq!(names, ["grasp", "stop"]);
 }
 
