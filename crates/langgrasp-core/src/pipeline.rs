@@ -956,8 +956,9 @@ impl LangGrasp {
         }))
     }
 
-    /// The part asked for in `step` is not in view in `frame`, where `det`
-    /// found the whole object: picks the object up and sets it down near
+    /// The part asked for in `step` cannot be grasped as the object lies in
+    /// `frame` (`why`: not in view, no grasp on it, or none that held), where
+    /// `det` found the whole object: picks the object up and sets it down near
     /// where it stood, turned about the vertical through its centre by one of
     /// [`TURN_YAWS`](crate::placing::TURN_YAWS) (the item and the gripper
     /// kept above what is seen around it, the item allowed to shift by

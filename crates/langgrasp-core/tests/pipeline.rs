@@ -2,7 +2,7 @@
 //! live in the sibling crates) and the core reference parser and arm.
 
 use langgrasp_core::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use langgrasp_core::pipeline::{PipelineEvent, StepOutcome};
+use langgrasp_core::pipeline::{ExecutionReport, PipelineEvent, StepOutcome};
 use langgrasp_core::reference::{RecordingArm, ReplayParser};
 use langgrasp_core::*;
 use std::sync::{Arc, Mutex};
@@ -143,6 +143,21 @@ fn rig_with(
         arm,
         events,
         intents,
+    }
+}
+
+/// The commands the rig's arm executed, by name.
+fn command_names(r: &Rig) -> Vec<&'static str> {
+    r.arm.commands().iter().map(|c| c.name()).collect()
+}
+
+/// The arm's failure that ended `report` at the hammer's grasp (step 2).
+fn grasp_arm_failure(report: &ExecutionReport) -> &ArmFailure {
+    let (step, f) = report.first_failure().expect("a step failed");
+    assert_eq!((step.step, f.stage), (2, Stage::Arm), "{f}");
+    match &f.error {
+        Error::ArmFailed { failure, .. } => failure,
+        other => panic!("not an arm failure: {other}"),
     }
 }
 
@@ -301,15 +316,11 @@ fn an_arm_failure_stops_the_plan() {
     let report =
         r.lg.execute(&hammer_handover(), &scene(), &frame())
             .unwrap();
-    let (step, f) = report.first_failure().unwrap();
-    assert_eq!((step.step, f.stage), (2, Stage::Arm));
     assert!(matches!(
-        f.error,
-        Error::ArmFailed {
-            failure: ArmFailure::Collision { .. },
-            ..
-        }
+        grasp_arm_failure(&report),
+        ArmFailure::Collision { .. }
     ));
+    let (_, f) = report.first_failure().unwrap();
     assert!(matches!(report.steps[2].outcome, StepOutcome::Skipped));
     // the failure keeps what was seen and the grasps ranked, for pictures
     let det = f
@@ -319,8 +330,7 @@ fn an_arm_failure_stops_the_plan() {
     assert!(!det.localization.region.is_empty());
     assert!(!f.grasps.is_empty());
     // the failed grasp and then a stop; never the handover
-    let names: Vec<_> = r.arm.commands().iter().map(|c| c.name()).collect();
-    assert_eq!(names, ["grasp", "stop"]);
+    assert_eq!(command_names(&r), ["grasp", "stop"]);
 }
 
 #[test]
@@ -334,7 +344,7 @@ fn a_part_grasp_that_slips_turns_the_object_once_and_looks_again() {
     let report =
         r.lg.execute(&hammer_handover(), &scene(), &frame())
             .unwrap();
-    let names: Vec<_> = r.arm.commands().iter().map(|c| c.name()).collect();
+    let names = command_names(&r);
     let events = r.events.lock().unwrap().clone();
     let turns: Vec<_> = events
         .iter()
@@ -363,17 +373,8 @@ fn a_part_grasp_that_slips_turns_the_object_once_and_looks_again() {
     let report =
         r.lg.execute(&hammer_handover(), &scene(), &frame())
             .unwrap();
-    let (step, f) = report.first_failure().unwrap();
-    assert_eq!((step.step, f.stage), (2, Stage::Arm));
-    assert!(matches!(
-        f.error,
-        Error::ArmFailed {
-            failure: ArmFailure::Slipped,
-            ..
-        }
-    ));
-    let names: Vec<_> = r.arm.commands().iter().map(|c| c.name()).collect();
-    assert_eq!(names, ["grasp", "stop"]);
+    assert!(matches!(grasp_arm_failure(&report), ArmFailure::Slipped));
+    assert_eq!(command_names(&r), ["grasp", "stop"]);
 }
 
 #[test]
