@@ -1625,6 +1625,17 @@ fn release_map(
         area.floor_z + PLACE_REACH_M,
         PLACE_CELL_M,
     );
+    // around an area the camera looks at (a container it found), what it
+    // never looked at is not free; a configured place out of view (the
+    // table seen from the cabinet) is planned blind, on the placed items
+    let centre = Point3::new(area.centre.x, area.centre.y, area.floor_z);
+    if frame
+        .intrinsics
+        .project_to_pixel(&(frame.camera_to_world.inverse() * centre))
+        .is_some()
+    {
+        map.block_out_of_view(frame, area.floor_z, area.floor_z + PLACE_REACH_M);
+    }
     stamp_placed(&mut map, placed);
     if let Some(item) = standing {
         map.fill_unseen(TURN_BLIND_CELLS);

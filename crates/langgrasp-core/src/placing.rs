@@ -564,6 +564,33 @@ impl HeightMap {
         )
     }
 
+    /// Raises to `z_hi` every cell nothing was seen in whose floor (its
+    /// centre at `floor_z`) lies outside `frame`'s view: what the camera
+    /// never looked at may hold anything (the side wall of a cabinet by
+    /// its open front, past the image's edge). A cell in view with nothing
+    /// seen in it (hidden behind something, or lower than the map's range)
+    /// stays as it is.
+    pub fn block_out_of_view(&mut self, frame: &RgbdFrame, floor_z: f32, z_hi: f32) {
+        let to_cam = frame.camera_to_world.inverse();
+        for y in 0..self.ny {
+            for x in 0..self.nx {
+                let k = y * self.nx + x;
+                if self.max_z[k] != f32::NEG_INFINITY {
+                    continue;
+                }
+                let c = self.origin
+                    + Vector2::new(
+                        (x as f32 + 0.5) * self.cell_m,
+                        (y as f32 + 0.5) * self.cell_m,
+                    );
+                let floor = to_cam * Point3::new(c.x, c.y, floor_z);
+                if frame.intrinsics.project_to_pixel(&floor).is_none() {
+                    self.max_z[k] = z_hi;
+                }
+            }
+        }
+    }
+
     /// Index of the cell under `p`, `None` off the map.
     pub fn cell(&self, p: &Point2<f32>) -> Option<usize> {
         if !(p.x.is_finite() && p.y.is_finite()) {
@@ -1084,6 +1111,54 @@ pub(crate) mod tests {
                 );
             }
         }
+    }
+
+    /// Seen from 1 m up, the floor is in view to |x| < 0.5 m. An area
+    /// centred on the view's edge: released at its centre the item would
+    /// lie half where the camera never looked (a wall could be there); with
+    /// what is out of view blocked it stays in view, on the floor.
+    #[test]
+    fn release_stays_where_the_camera_looked() {
+        let frame = frame_of(|_, _| 0.0);
+        let item =
+            ItemShape::from_points(&square_item(Point2::new(0.0, 0.3), 0.03), Some(0.0)).unwrap();
+        let grasp = Isometry3::translation(0.0, 0.3, 0.10);
+        let area = PlaceArea::around(&Point3::new(0.5, 0.0, 0.0), 0.12);
+        let (lo, hi) = (
+            area.lo - Vector2::repeat(0.1),
+            area.hi + Vector2::repeat(0.1),
+        );
+        let mut map = HeightMap::from_frame(&frame, lo, hi, -0.01, 0.3, 0.01);
+        let blind = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
+        assert!(
+            (blind.item_centre.x - 0.5).abs() < 0.011,
+            "nothing out of view counts: at the centre, {blind:?}"
+        );
+        map.block_out_of_view(&frame, 0.0, 0.3);
+        let r = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
+        assert!(r.rest_z.abs() < 0.01, "on the floor: {r:?}");
+        assert!(
+            r.item_centre.x + 0.03 <= 0.5 + 1e-3,
+            "the item reaches out of view: {r:?}"
+        );
+    }
+
+    /// Only cells with nothing seen and a floor out of view are blocked: a
+    /// floor in view but below the map's range stays unseen.
+    #[test]
+    fn only_what_is_out_of_view_is_blocked() {
+        let frame = frame_of(|_, _| 0.0);
+        let mut map = HeightMap::from_frame(
+            &frame,
+            Point2::new(0.3, -0.1),
+            Point2::new(0.7, 0.1),
+            0.01,
+            0.3,
+            0.01,
+        );
+        map.block_out_of_view(&frame, 0.0, 0.3);
+        assert_eq!(map.at(&Point2::new(0.35, 0.0)), f32::NEG_INFINITY);
+        assert_eq!(map.at(&Point2::new(0.6, 0.0)), 0.3);
     }
 
     #[test]
