@@ -10,8 +10,15 @@
 //!   the item, and the part left free, is presented to them (`λ =
 //!   handover_weight`). The grasp itself is on the requested part (the
 //!   plan names the part to hold), so the other part stays free.
-//! - [`GraspPurpose::Place`]: `τ = (1 − z·up)/2`, a top-down hold that
-//!   lets the item be set down upright (`λ = place_weight`).
+//! - [`GraspPurpose::Place`]: `τ = (1 + clamp((−z·up − cos 45°) / (1 −
+//!   cos 45°), 0, 1))/2`, a top-down hold that lets the item be set down
+//!   upright (`λ = place_weight`): 1 straight down, ½ for any approach
+//!   more than 45° from it. A hand tilted 30° down holds the item no
+//!   better for setting it down than a level one (its lower finger is the
+//!   nearer the surface), and reaches over and behind it into what the
+//!   camera saw least (a shelf above, a vase's shoulder): in the simulated
+//!   Table 5 it was chosen over level grasps of nearly the same quality
+//!   and collided.
 //! - [`GraspPurpose::Pick`]: `λ = 0`.
 //!
 //! Part restriction ("for use, the handle") is geometric and applies to
@@ -69,13 +76,21 @@ impl TaskConfig {
     }
 }
 
+/// Approaches further than this from straight down count as level for the
+/// place term, degrees.
+const PLACE_TOP_DOWN_DEG: f32 = 45.0;
+
 /// The task term `τ` of a grasp for an intent (`None` for a plain pick or a
 /// handover without a user position).
 pub fn task_term(grasp: &Grasp, intent: &GraspIntent) -> Option<f32> {
     let z = grasp.approach();
     match intent.purpose {
         GraspPurpose::Pick => None,
-        GraspPurpose::Place => Some(((1.0 - z.dot(&intent.up)) * 0.5).clamp(0.0, 1.0)),
+        GraspPurpose::Place => {
+            let c0 = PLACE_TOP_DOWN_DEG.to_radians().cos();
+            let down = ((-z.dot(&intent.up) - c0) / (1.0 - c0)).clamp(0.0, 1.0);
+            Some(0.5 * (1.0 + down))
+        }
         GraspPurpose::Handover => {
             let u = intent.user_position?;
             let dir = (u - grasp.center()).try_normalize(1e-9)?;
@@ -171,5 +186,46 @@ pub(crate) fn target_mask(loc: &Localization) -> Result<Vec<bool>, GraspError> {
             }
             Ok(mask)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::task_term;
+    use langgrasp_core::{Grasp, GraspIntent, GraspPurpose};
+    use nalgebra::{Point3, Vector3};
+
+    /// A grasp at the origin approaching `deg` below the horizontal (90:
+    /// straight down), closing along `y`.
+    fn tilted(deg: f32) -> Grasp {
+        let r = deg.to_radians();
+        let z = Vector3::new(r.cos(), 0.0, -r.sin());
+        Grasp::from_axes(Point3::origin(), z, Vector3::y(), 0.04, 0.02, 0.02).unwrap()
+    }
+
+    fn intent(purpose: GraspPurpose) -> GraspIntent {
+        GraspIntent {
+            object: "vase".into(),
+            part: None,
+            purpose,
+            up: Vector3::z(),
+            camera_position: Point3::new(-0.5, 0.0, 0.5),
+            user_position: None,
+        }
+    }
+
+    /// For a place, straight down is best; a level hand and one tilted 30°
+    /// down score the same (the tilt holds the item no better for setting
+    /// it down); steeper tilts rise toward straight down.
+    #[test]
+    fn the_place_term_rewards_only_a_hand_from_above() {
+        let place = intent(GraspPurpose::Place);
+        let t = |deg: f32| task_term(&tilted(deg), &place).unwrap();
+        assert!((t(90.0) - 1.0).abs() < 1e-5, "{}", t(90.0));
+        assert!((t(0.0) - 0.5).abs() < 1e-5, "{}", t(0.0));
+        assert!((t(30.0) - 0.5).abs() < 1e-5, "{}", t(30.0));
+        assert!((t(45.0) - 0.5).abs() < 1e-4, "{}", t(45.0));
+        assert!(t(60.0) > 0.5 && t(60.0) < t(75.0) && t(75.0) < 1.0);
+        assert_eq!(task_term(&tilted(30.0), &intent(GraspPurpose::Pick)), None);
     }
 }
