@@ -100,7 +100,7 @@ fn run(
 fn a_basket_is_handed_over_from_the_cabinet_with_what_is_in_it() {
     let plan = Plan::from_json(
         r#"{"version":1,"task":"the apple in the basket, then the basket to me","steps":[
-        {"step":1,"action":"grasp","target":{"object":"apple"}},
+        {"step":1,"action":"grasp","target":{"object":"apple","part":"body"}},
         {"step":2,"action":"place","target":{"object":"apple"},"destination":{"object":"basket"}},
         {"step":3,"action":"grasp","target":{"object":"basket","part":"handle"}},
         {"step":4,"action":"handover","target":{"object":"basket"},"destination":{"place":"user"}}]}"#,
@@ -160,7 +160,7 @@ fn a_basket_is_handed_over_from_the_cabinet_with_what_is_in_it() {
 fn items_put_on_a_table_spot_out_of_view_do_not_land_on_each_other() {
     let plan = Plan::from_json(
         r#"{"version":1,"task":"both on the table","steps":[
-        {"step":1,"action":"grasp","target":{"object":"apple"}},
+        {"step":1,"action":"grasp","target":{"object":"apple","part":"body"}},
         {"step":2,"action":"place","target":{"object":"apple"},"destination":{"place":"table"}},
         {"step":3,"action":"grasp","target":{"object":"orange"}},
         {"step":4,"action":"place","target":{"object":"orange"},"destination":{"place":"table"}}]}"#,
@@ -201,4 +201,73 @@ fn items_put_on_a_table_spot_out_of_view_do_not_land_on_each_other() {
         both += 1;
     }
     assert!(both >= 2, "only {both} trials held both grasps");
+}
+
+/// `plan` run on the cabinet shelf of `objects` at `seed` with the default
+/// config: every step must succeed.
+fn shelf_case_succeeds(objects: &[&str], seed: u64, plan: &str) {
+    let spec = SceneSpec::with_objects(SceneKind::Cabinet, seed, objects.iter().copied());
+    let plan = Plan::from_json(plan).unwrap();
+    let session = SimSession::new(&Config::default(), &spec, SimSession::offline_parser()).unwrap();
+    let report = session.execute(&plan).unwrap();
+    assert!(report.success(), "seed {seed}: {:#?}", report.steps);
+}
+
+/// "Place the tools on the shelf into the basket" (`cabinet-complex-01`)
+/// at seed 50160: the basket stands by the cabinet's side wall, whose
+/// lower part near the open front is past the image's edge. The fruit
+/// knife, laid across the basket, was released reaching into that wall,
+/// where the camera saw nothing; cells out of view are no longer free.
+#[test]
+fn tools_put_into_a_basket_by_the_wall_stay_where_the_camera_looked() {
+    shelf_case_succeeds(
+        &[
+            "hammer",
+            "screwdriver",
+            "fruit knife",
+            "basket",
+            "apple",
+            "plate",
+        ],
+        50160,
+        r#"{"version":1,"task":"the tools into the basket","steps":[
+        {"step":1,"action":"grasp","target":{"object":"hammer","part":"handle"}},
+        {"step":2,"action":"place","target":{"object":"hammer"},"destination":{"object":"basket"}},
+        {"step":3,"action":"grasp","target":{"object":"screwdriver","part":"handle"}},
+        {"step":4,"action":"place","target":{"object":"screwdriver"},"destination":{"object":"basket"}},
+        {"step":5,"action":"grasp","target":{"object":"fruit knife","part":"handle"}},
+        {"step":6,"action":"place","target":{"object":"fruit knife"},"destination":{"object":"basket"}}]}"#,
+    );
+}
+
+/// "Move the apple into the basket" (`cabinet-complex-05`) at seed 21044:
+/// the camera saw the apple's near half, and the release put its hidden
+/// back half into the basket's far wall. The held item is now taken to go
+/// on behind what was seen to its catalogue width.
+#[test]
+fn an_apple_put_into_a_basket_has_room_for_its_hidden_back() {
+    shelf_case_succeeds(
+        &["mug", "vase", "basket", "apple", "screwdriver", "tape"],
+        21044,
+        r#"{"version":1,"task":"the apple into the basket","steps":[
+        {"step":1,"action":"grasp","target":{"object":"apple","part":"body"}},
+        {"step":2,"action":"place","target":{"object":"apple"},"destination":{"object":"basket"}}]}"#,
+    );
+}
+
+/// "Take the vase out of the cabinet" (`cabinet-simple-01`) at the seeds
+/// of three 4-trial runs: a hand tilted 30° down onto the vase's neck
+/// (reaching over its shoulder and under the shelf above) outranked the
+/// level grasp by the place term and collided; both now rank as level.
+#[test]
+fn a_vase_to_be_set_down_is_taken_by_the_neck_with_a_level_hand() {
+    for seed in [50040u64, 60041, 60042] {
+        shelf_case_succeeds(
+            &["mug", "vase", "basket", "apple", "screwdriver", "tape"],
+            seed,
+            r#"{"version":1,"task":"take the vase out","steps":[
+            {"step":1,"action":"grasp","target":{"object":"vase","part":"neck"}},
+            {"step":2,"action":"place","target":{"object":"vase"},"destination":{"place":"table"}}]}"#,
+        );
+    }
 }

@@ -1164,6 +1164,17 @@ impl LangGrasp {
                 }
                 None => s,
             });
+        // the camera saw the item's near side: it goes on behind what was
+        // seen, away from the camera, to at least its catalogue width (an
+        // apple's back half, set down against a basket's far wall)
+        let width_m = crate::catalog::object(&target.object).map(|o| o.size_m[0].min(o.size_m[1]));
+        let eye = cam_to_world.translation.vector.xy();
+        let shape = shape.map(
+            |s| match (width_m, (s.centre.coords - eye).try_normalize(1e-6)) {
+                (Some(w), Some(away)) => s.hidden_behind(away, w),
+                _ => s,
+            },
+        );
         (c, (c.z - bottom).max(0.0), shape)
     }
 
