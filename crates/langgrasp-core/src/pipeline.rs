@@ -1150,8 +1150,8 @@ impl LangGrasp {
         // is taken to go on at both ends
         // (its longest typical dimension: a water bottle's is its height,
         // its length once it lies down)
-        let length_m = crate::catalog::object(&target.object)
-            .map(|o| o.size_m.iter().copied().fold(0.0f32, f32::max));
+        let entry = crate::catalog::object(&target.object);
+        let length_m = entry.map(|o| o.size_m.iter().copied().fold(0.0f32, f32::max));
         // (at the end the camera saw stop, it does not: only ends out of
         // view go on)
         let shape =
@@ -1167,7 +1167,7 @@ impl LangGrasp {
         // the camera saw the item's near side: it goes on behind what was
         // seen, away from the camera, to at least its catalogue width (an
         // apple's back half, set down against a basket's far wall)
-        let width_m = crate::catalog::object(&target.object).map(|o| o.size_m[0].min(o.size_m[1]));
+        let width_m = entry.map(|o| o.size_m[0].min(o.size_m[1]));
         let eye = cam_to_world.translation.vector.xy();
         let shape = shape.map(
             |s| match (width_m, (s.centre.coords - eye).try_normalize(1e-6)) {

@@ -230,7 +230,8 @@ impl ItemShape {
     /// This shape, taken to go on behind what was seen, away from the
     /// camera along the horizontal unit direction `away`, up to `length_m`
     /// in all (a part hidden behind the item's own body, such as a mug's
-    /// handle turned to the wall): with the seen extent `[s₋, s₊]` along
+    /// handle turned to the wall; the back half of a round item, which the
+    /// camera never sees): with the seen extent `[s₋, s₊]` along
     /// `away` and the shortfall `d = length_m − (s₊ − s₋)`, the footprint
     /// is joined by its copies shifted by `k·`[`REACH_STEP_M`]`·away` up to
     /// `d`. Unchanged when nothing is short or `away` is not a unit vector.
