@@ -908,6 +908,13 @@ pub(crate) mod tests {
         )
     }
 
+    /// The 1 cm height map of `frame` over `area` and 10 cm around it,
+    /// heights −0.01 … 0.3 m.
+    fn map_around(frame: &RgbdFrame, area: &PlaceArea) -> HeightMap {
+        let margin = Vector2::repeat(0.1);
+        HeightMap::from_frame(frame, area.lo - margin, area.hi + margin, -0.01, 0.3, 0.01)
+    }
+
     /// A 2 cm high block at x ∈ [0, 0.04] grows one cell into its
     /// neighbour's square x ∈ [−0.06, 0] by the map's dilation; clearing
     /// that square forgets it there, and nowhere else.
@@ -1078,10 +1085,8 @@ pub(crate) mod tests {
             ItemShape::from_points(&square_item(Point2::new(0.4, 0.0), 0.03), Some(0.0)).unwrap();
         let grasp = Isometry3::translation(0.4, 0.0, 0.10);
         let area = PlaceArea::around(&Point3::new(0.0, 0.0, 0.0), 0.12);
-        let lo = area.lo - Vector2::repeat(0.1);
-        let hi = area.hi + Vector2::repeat(0.1);
         for (frame, expect_free_centre) in [(&empty, true), (&occupied, false)] {
-            let map = HeightMap::from_frame(frame, lo, hi, -0.01, 0.3, 0.01);
+            let map = map_around(frame, &area);
             let r = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
             let t = r.gripper_pose.translation.vector;
             let item_centre = r.item_centre;
@@ -1125,11 +1130,7 @@ pub(crate) mod tests {
             ItemShape::from_points(&square_item(Point2::new(0.0, 0.3), 0.03), Some(0.0)).unwrap();
         let grasp = Isometry3::translation(0.0, 0.3, 0.10);
         let area = PlaceArea::around(&Point3::new(0.5, 0.0, 0.0), 0.12);
-        let (lo, hi) = (
-            area.lo - Vector2::repeat(0.1),
-            area.hi + Vector2::repeat(0.1),
-        );
-        let mut map = HeightMap::from_frame(&frame, lo, hi, -0.01, 0.3, 0.01);
+        let mut map = map_around(&frame, &area);
         let blind = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
         assert!(
             (blind.item_centre.x - 0.5).abs() < 0.011,
@@ -1211,11 +1212,7 @@ pub(crate) mod tests {
             .map(|i| Point2::new(0.0, i as f32 * 0.01))
             .collect();
         area.keep_clear_m = 0.035;
-        let (lo, hi) = (
-            area.lo - Vector2::repeat(0.1),
-            area.hi + Vector2::repeat(0.1),
-        );
-        let map = HeightMap::from_frame(&frame, lo, hi, -0.01, 0.3, 0.01);
+        let map = map_around(&frame, &area);
         let r = plan_release(&item, &grasp, &[], &area, &map, 0.02, 0.01).unwrap();
         // item half-size 3 cm + 3.5 cm kept clear, within a cell
         assert!(
