@@ -4,12 +4,19 @@
 //! the *good* ones, `q ≥ q_best − good_margin`, the purpose adds a task
 //! term `τ ∈ [0, 1]` and they are ranked by `(1 − λ)·q + λ·τ`; the others
 //! follow by `q`:
-//! - [`GraspPurpose::Handover`] with a user position `u`: `τ = (1 + z·û)/2`
-//!   with `û` the unit vector from the grasp centre to the user and `z` the
-//!   approach axis — the hand comes from the side away from the user, so
-//!   the item, and the part left free, is presented to them (`λ =
-//!   handover_weight`). The grasp itself is on the requested part (the
-//!   plan names the part to hold), so the other part stays free.
+//! - [`GraspPurpose::Handover`] with a user position `u`: `τ = (1 + z·ĥ)/2`
+//!   with `ĥ` the horizontal unit vector from the grasp centre toward the
+//!   user (`u − c` less its component along `up`) and `z` the approach
+//!   axis — the hand comes from the side away from the user, so the item,
+//!   and the part left free, is presented to them (`λ =
+//!   handover_weight`). A hand from straight above leaves every side free:
+//!   `τ = ½`, however high the user stands. (Measured along `u − c` itself,
+//!   a user standing higher than the item marked every hand from above
+//!   down: on a bowl in the simulated Table 5, a hand from the side
+//!   pinching the rim vertically, its lower finger reaching under the rim
+//!   into what the camera could not see, outranked the better hands from
+//!   above and hit the bowl.) The grasp itself is on the requested part
+//!   (the plan names the part to hold), so the other part stays free.
 //! - [`GraspPurpose::Place`]: `τ = (1 + clamp((−z·up − cos 45°) / (1 −
 //!   cos 45°), 0, 1))/2`, a top-down hold that lets the item be set down
 //!   upright (`λ = place_weight`): 1 straight down, ½ for any approach
@@ -93,7 +100,9 @@ pub fn task_term(grasp: &Grasp, intent: &GraspIntent) -> Option<f32> {
         }
         GraspPurpose::Handover => {
             let u = intent.user_position?;
-            let dir = (u - grasp.center()).try_normalize(1e-9)?;
+            let up = intent.up.try_normalize(1e-9)?;
+            let d = u - grasp.center();
+            let dir = (d - up * d.dot(&up)).try_normalize(1e-9)?;
             Some(((1.0 + z.dot(&dir)) * 0.5).clamp(0.0, 1.0))
         }
     }
@@ -227,5 +236,33 @@ mod tests {
         assert!((t(45.0) - 0.5).abs() < 1e-4, "{}", t(45.0));
         assert!(t(60.0) > 0.5 && t(60.0) < t(75.0) && t(75.0) < 1.0);
         assert_eq!(task_term(&tilted(30.0), &intent(GraspPurpose::Pick)), None);
+    }
+
+    /// For a handover, a hand from the side away from the user scores
+    /// highest and one from the user's side lowest, whatever the user's
+    /// height; a hand from straight above scores ½, even with the user
+    /// standing well above the item; a user straight above gives no term.
+    #[test]
+    fn the_handover_term_looks_at_the_user_across_the_table() {
+        for height in [0.0f32, 0.35, 1.5] {
+            let handover = GraspIntent {
+                user_position: Some(Point3::new(1.0, 0.0, height)),
+                ..intent(GraspPurpose::Handover)
+            };
+            let t = |deg: f32| task_term(&tilted(deg), &handover).unwrap();
+            assert!((t(0.0) - 1.0).abs() < 1e-5, "height {height}: {}", t(0.0));
+            assert!((t(90.0) - 0.5).abs() < 1e-5, "height {height}: {}", t(90.0));
+            assert!(t(0.0) > t(30.0) && t(30.0) > t(60.0) && t(60.0) > t(90.0));
+            let mut from_user = tilted(0.0);
+            from_user.pose.rotation =
+                nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f32::consts::PI)
+                    * from_user.pose.rotation;
+            assert!(task_term(&from_user, &handover).unwrap() < 1e-5);
+        }
+        let above = GraspIntent {
+            user_position: Some(Point3::new(0.0, 0.0, 1.0)),
+            ..intent(GraspPurpose::Handover)
+        };
+        assert_eq!(task_term(&tilted(0.0), &above), None);
     }
 }
