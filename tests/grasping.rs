@@ -41,6 +41,108 @@ fn a_roll_of_tape_behind_a_mug_is_pinched_across_its_wall() {
     }
 }
 
+/// "Put the spoon in the bowl and then hand me the bowl" (the public
+/// benchmark's `table-complex-05`) at four seeds of its end-to-end trials:
+/// the user stands higher than the table, and the handover term, measured
+/// toward the user in 3-D, marked every hand from above down. A hand from
+/// the side pinching the rim vertically then outranked them, its lower
+/// finger reaching under the rim into what the camera could not see, and
+/// hit the bowl in all four. Measured across the table, a hand from above
+/// is neutral: the bowl is taken by its rim from above and handed over.
+#[test]
+fn a_bowl_to_be_handed_over_is_taken_by_its_rim_from_above() {
+    let plan = Plan::from_json(
+        r#"{"version":1,"task":"the spoon into the bowl, then the bowl to me","steps":[
+        {"step":1,"action":"grasp","target":{"object":"spoon","part":"handle"}},
+        {"step":2,"action":"place","target":{"object":"spoon"},"destination":{"object":"bowl"}},
+        {"step":3,"action":"grasp","target":{"object":"bowl","part":"rim"}},
+        {"step":4,"action":"handover","target":{"object":"bowl"},"destination":{"place":"user"}}]}"#,
+    )
+    .unwrap();
+    for seed in [15034u64, 21034, 50139, 60137] {
+        let spec = SceneSpec::with_objects(
+            SceneKind::Table,
+            seed,
+            ["fruit knife", "orange", "apple", "basket", "spoon", "bowl"],
+        );
+        let session =
+            SimSession::new(&Config::default(), &spec, SimSession::offline_parser()).unwrap();
+        let report = session.execute(&plan).unwrap();
+        assert!(report.success(), "seed {seed}: {:#?}", report.steps);
+        let bowl = report.steps[2].result().unwrap();
+        let approach = bowl.arm_pose.unwrap().rotation * nalgebra::Vector3::z();
+        assert!(
+            approach.z < -0.9,
+            "seed {seed}: the rim taken from {approach:?}"
+        );
+    }
+}
+
+/// Thin walls and handles handed over, at seeds of the end-to-end trials
+/// where the best-ranked pinch had its closing axis 13–20° out of level
+/// (the normal on the narrow rim or handle top blending in the face below):
+/// one pad on the top edge, the other lower down, it slipped off a cup
+/// (`table-simple-02`), hit a mug by its handle (`table-ordinary-01`) and
+/// cut into a roll of tape (`cabinet-ordinary-04`). Such pinches now lose
+/// `thin_tilt_penalty`: each item is held by a level pinch and handed over.
+#[test]
+fn thin_walls_and_handles_are_pinched_level() {
+    let cases: [(SceneKind, u64, &[&str], &str, &str); 3] = [
+        (
+            SceneKind::Table,
+            23001,
+            &[
+                "cup",
+                "cell phone",
+                "screwdriver",
+                "carrot",
+                "plate",
+                "tape",
+                "mouse",
+            ],
+            "cup",
+            "body",
+        ),
+        (
+            SceneKind::Table,
+            50063,
+            &["pen", "mug", "banana", "hammer", "scissors", "apple"],
+            "mug",
+            "handle",
+        ),
+        (
+            SceneKind::Cabinet,
+            60114,
+            &["mug", "vase", "basket", "apple", "screwdriver", "tape"],
+            "tape",
+            "body",
+        ),
+    ];
+    for (kind, seed, objects, object, part) in cases {
+        let plan = Plan::from_json(&format!(
+            r#"{{"version":1,"task":"hand me the {object}","steps":[
+            {{"step":1,"action":"grasp","target":{{"object":"{object}","part":"{part}"}}}},
+            {{"step":2,"action":"handover","target":{{"object":"{object}"}},"destination":{{"place":"user"}}}}]}}"#
+        ))
+        .unwrap();
+        let spec = SceneSpec::with_objects(kind, seed, objects.iter().copied());
+        let session =
+            SimSession::new(&Config::default(), &spec, SimSession::offline_parser()).unwrap();
+        let report = session.execute(&plan).unwrap();
+        assert!(
+            report.success(),
+            "{object} at seed {seed}: {:#?}",
+            report.steps
+        );
+        let held = report.steps[0].result().unwrap();
+        let closing = held.arm_pose.unwrap().rotation * nalgebra::Vector3::x();
+        assert!(
+            closing.z.abs() <= 0.17,
+            "{object} at seed {seed}: closing along {closing:?}"
+        );
+    }
+}
+
 /// Runs `plan` in the scene `spec` with `config`, recording each turn the
 /// pipeline made for a part: why, and by how many degrees.
 fn run_recording_turns(

@@ -158,12 +158,19 @@
 //!      for the best candidates by the other terms only; the rest count as
 //!      unseen).
 //!
-//!    A tilted approach (any but the family's base, `θ ≠ 0`) closing on
-//!    content no wider than `thin_tilt_width_m` loses `thin_tilt_penalty`:
-//!    on a thin wall or rod (a roll of tape, a mug's handle) its pads lean
-//!    across the wall's top edge and its fingertips cut the curved wall
-//!    below, where the untilted pinch closes flat on both faces; the tilt
-//!    still wins where the untilted hand finds nothing.
+//!    A tilted approach (any but the family's base, `θ ≠ 0`), or a hand
+//!    whose closing axis is out of level by more than about 10°
+//!    (`|x·up| > 0.17`), closing on content no wider than
+//!    `thin_tilt_width_m` loses `thin_tilt_penalty`: on a thin wall or rod
+//!    (a roll of tape, a cup's wall, a mug's handle) its pads lean across
+//!    the wall's top edge and its fingertips cut the curved wall below,
+//!    where the untilted, level pinch closes flat on both faces; the tilt
+//!    still wins where the untilted hand finds nothing. (The closing axis
+//!    leaves the level where a family's base is tilted itself: the normal
+//!    estimated on a narrow rim blends its top with the wall below, and a
+//!    hand along it pinches with one pad on the rim's edge and the other
+//!    lower down; in the simulated Table 5 those pinches slipped off cups
+//!    and tapes and hit mugs by their handles.)
 //! 8. **Select** ([`crate::select`]): the intent re-ranks the good grasps;
 //!    then in rank order each candidate is suppressed if it duplicates a
 //!    kept grasp ([`crate::nms()`]), else checked against the whole swept
@@ -209,6 +216,9 @@ const LEVEL_TIP_M: f32 = 0.003;
 /// An approach this near its family's base (cosine) is the base itself,
 /// not a tilt of it (`thin_tilt_penalty`).
 const TILT_BASE_COS: f32 = 0.9999;
+/// A closing axis further out of level than this (sine, about 10°) tilts
+/// the pads on a thin wall too (`thin_tilt_penalty`).
+const THIN_LEVEL_SIN: f32 = 0.17;
 /// The least the hand opens past what was seen at an unobserved jaw (its
 /// surface was not seen: where it lies is known only to a voxel), metres.
 const UNSEEN_MARGIN_M: f32 = 0.002;
@@ -340,8 +350,9 @@ pub struct AntipodalConfig {
     /// in unknown space behind something well in front of the grasp (a
     /// mug before a roll of tape), and not counted, metres.
     pub occluder_depth_m: f32,
-    /// Score taken off a tilted approach (not its family's base) closing on
-    /// content no wider than `thin_tilt_width_m` (in `[0, 1]`; 0 disables).
+    /// Score taken off a tilted approach (not its family's base), or a hand
+    /// closing more than 10° out of level, on content no wider than
+    /// `thin_tilt_width_m` (in `[0, 1]`; 0 disables).
     pub thin_tilt_penalty: f32,
     /// Widest opening at which `thin_tilt_penalty` applies, metres.
     pub thin_tilt_width_m: f32,
@@ -1171,8 +1182,11 @@ impl Prepared {
                 }
                 match self.place(cfg, s, &slab[..kept], p, x, z, ray) {
                     Ok(mut c) => {
-                        // a tilted hand on a thin wall (see the module docs)
-                        if z.dot(&z0) < TILT_BASE_COS && c.grasp.width_m <= cfg.thin_tilt_width_m {
+                        // a tilted or unlevel hand on a thin wall (see the module docs)
+                        if (z.dot(&z0) < TILT_BASE_COS
+                            || x.dot(&s.intent.up).abs() > THIN_LEVEL_SIN)
+                            && c.grasp.width_m <= cfg.thin_tilt_width_m
+                        {
                             c.quality -= cfg.thin_tilt_penalty;
                             c.grasp.score = c.quality;
                         }
