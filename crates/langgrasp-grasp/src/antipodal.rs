@@ -1349,7 +1349,12 @@ impl Prepared {
                 return Err(Rejection::TooWide);
             }
             let nw = (hi - lo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
-            c = (lo + hi) * 0.5;
+            let nc = (lo + hi) * 0.5;
+            if nc == c && nw == w {
+                // settled: another pass would find the same depth and content
+                break;
+            }
+            c = nc;
             w = nw;
             iter += 1;
         }
