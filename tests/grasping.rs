@@ -3,7 +3,7 @@
 use langgrasp::config::Config;
 use langgrasp::core::pipeline::ExecutionReport;
 use langgrasp::session::SimSession;
-use langgrasp::sim::{SceneSpec, WorldEvent};
+use langgrasp::sim::{SceneSpec, SimWorld, WorldEvent};
 use langgrasp_core::TurnReason::{NoGraspOnPart, NotHeldOnPart, PartNotInView};
 use langgrasp_core::{PipelineEvent, Plan, SceneKind, TurnReason};
 use std::sync::{Arc, Mutex};
@@ -41,6 +41,34 @@ fn a_roll_of_tape_behind_a_mug_is_pinched_across_its_wall() {
     }
 }
 
+/// `plan` executed in the scene an end-to-end trial (`langgrasp eval e2e`)
+/// draws at `seed`: a seed whose random layout fails is replaced as the
+/// experiment replaces it, and the segmenter's errors keep `seed`.
+fn run_trial_scene(kind: SceneKind, seed: u64, objects: &[&str], plan: &Plan) -> ExecutionReport {
+    let config = Config::default();
+    let world = (0..4u64)
+        .find_map(|k| {
+            let spec = SceneSpec::with_objects(
+                kind,
+                seed.wrapping_add(k.wrapping_mul(1_000_003)),
+                objects.iter().copied(),
+            );
+            SimWorld::from_spec(&spec)
+                .and_then(|w| w.with_gripper(config.gripper))
+                .ok()
+        })
+        .unwrap();
+    let session = SimSession::from_world(
+        &config,
+        Arc::new(world),
+        seed,
+        SimSession::offline_parser(),
+        None,
+    )
+    .unwrap();
+    session.execute(plan).unwrap()
+}
+
 /// "Put the spoon in the bowl and then hand me the bowl" (the public
 /// benchmark's `table-complex-05`) at four seeds of its end-to-end trials:
 /// the user stands higher than the table, and the handover term, measured
@@ -60,14 +88,8 @@ fn a_bowl_to_be_handed_over_is_taken_by_its_rim_from_above() {
     )
     .unwrap();
     for seed in [15034u64, 21034, 50139, 60137] {
-        let spec = SceneSpec::with_objects(
-            SceneKind::Table,
-            seed,
-            ["fruit knife", "orange", "apple", "basket", "spoon", "bowl"],
-        );
-        let session =
-            SimSession::new(&Config::default(), &spec, SimSession::offline_parser()).unwrap();
-        let report = session.execute(&plan).unwrap();
+        let objects = ["fruit knife", "orange", "apple", "basket", "spoon", "bowl"];
+        let report = run_trial_scene(SceneKind::Table, seed, &objects, &plan);
         assert!(report.success(), "seed {seed}: {:#?}", report.steps);
         let bowl = report.steps[2].result().unwrap();
         let approach = bowl.arm_pose.unwrap().rotation * nalgebra::Vector3::z();
@@ -125,10 +147,7 @@ fn thin_walls_and_handles_are_pinched_level() {
             {{"step":2,"action":"handover","target":{{"object":"{object}"}},"destination":{{"place":"user"}}}}]}}"#
         ))
         .unwrap();
-        let spec = SceneSpec::with_objects(kind, seed, objects.iter().copied());
-        let session =
-            SimSession::new(&Config::default(), &spec, SimSession::offline_parser()).unwrap();
-        let report = session.execute(&plan).unwrap();
+        let report = run_trial_scene(kind, seed, objects, &plan);
         assert!(
             report.success(),
             "{object} at seed {seed}: {:#?}",
@@ -269,8 +288,10 @@ fn a_mug_whose_handle_cannot_be_grasped_as_it_stands_is_turned() {
 
 /// A mug on the table (the public benchmark's `table-ordinary-01`, "I am a
 /// bit thirsty", at two of its trials' seeds) with its handle in view, but
-/// every grasp tried on it as the mug stands fails to hold it (seed 5015:
-/// the fingers close on the body; seed 6015: they slip). The pipeline then
+/// every grasp tried on it as the mug stands fails to hold it (they slip;
+/// until pinches out of level on thin parts were ranked down, the last at
+/// seed 5015 closed on the body, and seed 6015, held at once now, was the
+/// other seed here). The pipeline then
 /// turns the mug once, looks again, holds it by the handle and hands it
 /// over; with the turn switched off the step fails as the arm reported.
 #[test]
@@ -281,7 +302,7 @@ fn a_mug_whose_handle_does_not_hold_as_it_stands_is_turned() {
         {"step":2,"action":"handover","target":{"object":"mug"},"destination":{"place":"user"}}]}"#,
     )
     .unwrap();
-    for (seed, refused) in [(5015u64, "wrong part"), (6015, "slipped")] {
+    for (seed, refused) in [(5015u64, "slipped"), (19015, "slipped")] {
         let spec = SceneSpec::with_objects(
             SceneKind::Table,
             seed,
