@@ -47,7 +47,8 @@ pub struct TaskConfig {
     /// user's side only among grasps close in quality: in the simulated
     /// Table 5 (`langgrasp eval e2e`, 8 seeds, 360 trials) a stronger pull
     /// chose tilted approaches reaching behind items, into what the camera
-    /// does not see: 284 trials succeeded at 0.6, 291 at 0.15, 297 at 0.
+    /// does not see: 284 trials succeeded at 0.6, 291 at 0.15, 297 at 0
+    /// (measured when the term still looked at the user in 3-D).
     /// The item is turned to the user at delivery in any case.
     pub handover_weight: f32,
     /// Weight λ of the place term.
