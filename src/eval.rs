@@ -433,6 +433,25 @@ pub fn e2e_experiment(
     Ok(E2eReport { levels, trials })
 }
 
+/// The simulated scene and pipeline of an end-to-end trial at `seed` (what
+/// [`e2e_experiment`] runs each case on): the world with `objects` and
+/// random others (a seed whose layout fails is replaced by a derived one),
+/// the offline parser, and the segmenter's errors seeded with `seed`. For
+/// reproducing one trial outside the experiment.
+///
+/// # Errors
+/// When no derived seed lays the scene out, or the pipeline cannot be
+/// built from `config`.
+pub fn e2e_session(
+    config: &Config,
+    kind: SceneKind,
+    seed: u64,
+    objects: &[&str],
+) -> Result<SimSession> {
+    let world = world_for(kind, seed, objects, None, config)?;
+    SimSession::from_world(config, world, seed, SimSession::offline_parser(), None)
+}
+
 fn e2e_trial(config: &Config, case: &BenchCase, seed: u64) -> Result<E2eTrial> {
     let objects: Vec<&str> = case.scene.objects.iter().map(String::as_str).collect();
     let mut trial = E2eTrial {
@@ -446,8 +465,7 @@ fn e2e_trial(config: &Config, case: &BenchCase, seed: u64) -> Result<E2eTrial> {
         why: None,
     };
     let kind = case.scene.kind.unwrap_or(SceneKind::Table);
-    let world = world_for(kind, seed, &objects, None, config)?;
-    let session = SimSession::from_world(config, world, seed, SimSession::offline_parser(), None)?;
+    let session = e2e_session(config, kind, seed, &objects)?;
     // The case's scripted turns answer the parser's questions.
     let (_, plan) = run_dialogue(&CommonsenseParser::new(), case);
     let score = score_plan(case, plan.as_ref());

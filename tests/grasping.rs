@@ -2,8 +2,9 @@
 
 use langgrasp::config::Config;
 use langgrasp::core::pipeline::ExecutionReport;
+use langgrasp::eval::e2e_session;
 use langgrasp::session::SimSession;
-use langgrasp::sim::{SceneSpec, SimWorld, WorldEvent};
+use langgrasp::sim::{SceneSpec, WorldEvent};
 use langgrasp_core::TurnReason::{NoGraspOnPart, NotHeldOnPart, PartNotInView};
 use langgrasp_core::{PipelineEvent, Plan, SceneKind, TurnReason};
 use std::sync::{Arc, Mutex};
@@ -42,30 +43,9 @@ fn a_roll_of_tape_behind_a_mug_is_pinched_across_its_wall() {
 }
 
 /// `plan` executed in the scene an end-to-end trial (`langgrasp eval e2e`)
-/// draws at `seed`: a seed whose random layout fails is replaced as the
-/// experiment replaces it, and the segmenter's errors keep `seed`.
+/// draws at `seed` ([`langgrasp::eval::e2e_session`]).
 fn run_trial_scene(kind: SceneKind, seed: u64, objects: &[&str], plan: &Plan) -> ExecutionReport {
-    let config = Config::default();
-    let world = (0..4u64)
-        .find_map(|k| {
-            let spec = SceneSpec::with_objects(
-                kind,
-                seed.wrapping_add(k.wrapping_mul(1_000_003)),
-                objects.iter().copied(),
-            );
-            SimWorld::from_spec(&spec)
-                .and_then(|w| w.with_gripper(config.gripper))
-                .ok()
-        })
-        .unwrap();
-    let session = SimSession::from_world(
-        &config,
-        Arc::new(world),
-        seed,
-        SimSession::offline_parser(),
-        None,
-    )
-    .unwrap();
+    let session = e2e_session(&Config::default(), kind, seed, objects).unwrap();
     session.execute(plan).unwrap()
 }
 
