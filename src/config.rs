@@ -256,6 +256,10 @@ pub struct DetectorConfig {
     /// away from the user, in `[0, 1]` (0: quality alone; the item is
     /// turned to the user at delivery either way).
     pub handover_weight: f32,
+    /// Look for walls beside the target (a cabinet's boards, seen in
+    /// strips around it) and keep the gripper out of them where the
+    /// camera saw no free space.
+    pub walls: bool,
 }
 
 impl Default for DetectorConfig {
@@ -268,6 +272,7 @@ impl Default for DetectorConfig {
             max_grasps: d.max_grasps,
             seed: d.seed,
             handover_weight: d.task.handover_weight,
+            walls: d.walls,
         }
     }
 }
@@ -286,6 +291,7 @@ impl DetectorConfig {
                 handover_weight: self.handover_weight,
                 ..TaskConfig::default()
             },
+            walls: self.walls,
             ..AntipodalConfig::default()
         };
         AntipodalGraspDetector::new(cfg).map_err(Into::into)

@@ -313,3 +313,34 @@ fn a_second_turn_follows_a_handle_that_slips_after_the_first() {
     let failure = first_step_failure(&spec, &plan, true, 1);
     assert!(failure.contains("slipped"), "{failure}");
 }
+
+/// Table 4's apple in the cabinet, localized by the paper's expansion (the
+/// dilated mask only), at four trial seeds (`eval localization --seed S
+/// --trials 1`) where it stands in a corner, 4–30 mm from the back and
+/// side walls. The rim of background the dilation keeps holds strips of
+/// both boards, not the parts behind the apple or above the strips: a
+/// hand whose far finger went down behind the apple, or was swept back
+/// up along a board, met no point and hit the wall. With the boards
+/// continued where the camera saw no free space, the top grasp holds.
+#[test]
+fn an_apple_in_a_cabinet_corner_is_taken_clear_of_the_walls() {
+    use langgrasp::config::Strategy;
+    use langgrasp::eval::localization_experiment;
+    let apple_row = |config: &Config, seed: u64| {
+        let rows = localization_experiment(config, &[Strategy::Expansion], 1, seed, &mut |_, _| {})
+            .unwrap();
+        rows.into_iter().find(|r| r.target == "apple").unwrap()
+    };
+    let mut without = Config::default();
+    without.detector.walls = false;
+    for seed in [21u64, 26, 101, 155] {
+        let row = apple_row(&Config::default(), seed);
+        assert_eq!(row.successes, 1, "seed {seed}: {:?}", row.failures);
+        let row = apple_row(&without, seed);
+        assert_eq!(
+            row.failures.get("collision"),
+            Some(&1),
+            "seed {seed} without walls: {row:?}"
+        );
+    }
+}

@@ -22,7 +22,11 @@
 //!    above it, so a top-down hand on a low item stops with its
 //!    fingertips just above the table (the math is in the `support`
 //!    module's docs). The raw region and context also fill a depth buffer
-//!    of what the camera saw (the `freespace` module).
+//!    of what the camera saw (the `freespace` module). With `walls`, the
+//!    faces of vertical boards are looked for among the region's points
+//!    off the support and more than 8 mm from the target (a cabinet's back
+//!    and side walls, seen in strips beside the target): each is continued
+//!    where the camera saw no free space (the `walls` module).
 //! 2. **Sample.** `samples` target points spread over the target are drawn
 //!    with a ChaCha8 generator seeded by `seed` (deterministic): a cubic
 //!    grid is sized to have about `samples` occupied cells, and one point
@@ -176,9 +180,10 @@
 //!    kept grasp ([`crate::nms()`]), else checked against the whole swept
 //!    gripper model ([`crate::collision`], the part of the approach path
 //!    beyond the local neighbourhood included) with the downsampled
-//!    obstacles and the margin, and once more against the full-resolution
+//!    obstacles and the margin, once more against the full-resolution
 //!    context with no margin (both binned in grids: a query visits only the
-//!    cells along each box), until `max_grasps` are kept.
+//!    cells along each box), and against the walls, until `max_grasps` are
+//!    kept.
 
 use crate::collision::{CollisionChecker, build_tree};
 use crate::error::GraspError;
@@ -188,6 +193,7 @@ use crate::post::{Finish, finish};
 use crate::report::{DetectionReport, Rejection, Tally};
 use crate::select::TaskConfig;
 use crate::support::Support;
+use crate::walls::Wall;
 use kiddo::SquaredEuclidean;
 use langgrasp_core::{Error, Grasp, GraspDetector, GraspIntent, Gripper, Localization, PointCloud};
 use nalgebra::{Point3, Vector3};
@@ -210,6 +216,10 @@ const TOP_DOWN_MAX_HEIGHT_M: f32 = 0.04;
 /// part or item (nearer, it is the target's own edge mislabelled by the
 /// mask), metres.
 const PART_GAP_M: f32 = 0.004;
+/// Least distance from the target of the points walls are fitted on
+/// ([`crate::walls`]), metres: the target's own flank, outside a mask
+/// eroded by the segmenter, is no wall.
+const WALL_GAP_M: f32 = 0.008;
 /// A jaw's extreme this near the fingertips (along the approach) is at
 /// them: the item may widen on past the pad's edge, metres.
 const LEVEL_TIP_M: f32 = 0.003;
@@ -299,6 +309,10 @@ pub struct AntipodalConfig {
     /// Fit a support plane (table, shelf) under the target and treat it
     /// analytically (step 1 of the module docs).
     pub support_plane: bool,
+    /// Fit the walls beside the target (a cabinet's boards) and keep the
+    /// gripper out of them where the camera saw no free space
+    /// ([`crate::walls`]).
+    pub walls: bool,
     /// Least and most height band above the support plane whose points are
     /// the support itself (the band is `3σ̂` of the plane's residuals,
     /// clamped to these), metres.
@@ -395,6 +409,7 @@ impl Default for AntipodalConfig {
             width_margin_m: 0.007,
             approach_sweep_m: 0.105,
             support_plane: true,
+            walls: true,
             support_band_m: (0.005, 0.008),
             support_clearance_m: 0.002,
             min_support_depth_m: 0.004,
@@ -680,6 +695,8 @@ impl AntipodalGraspDetector {
             task: &cfg.task,
             support: prep.support,
             bounds: Some(prep.reach_bounds(cfg)),
+            walls: &prep.walls,
+            free: prep.free.as_ref(),
         };
         let (grasps, stats) = finish(cands, &fin, &checker, loc, &intent);
         report.duplicates = stats.duplicates;
@@ -724,6 +741,8 @@ struct Prepared {
     near: NearGrid,
     /// What the camera saw to be free.
     free: Option<FreeSpace>,
+    /// Walls beside the target ([`crate::walls`]).
+    walls: Vec<Wall>,
     /// Per work point: a non-target point farther than [`PART_GAP_M`] from
     /// every target point (another part of the object, or another item);
     /// nearer ones are the target's own edge, mislabelled by the mask.
@@ -873,24 +892,38 @@ impl Prepared {
         // is the whole object; an object outside the catalogue is trusted)
         let proper_part = intent.part.is_some()
             && langgrasp_core::catalog::object(&intent.object).is_none_or(|o| o.parts.len() > 1);
-        let far = if work.points.len() == n_target {
-            vec![false; n_target]
+        // squared distance of each work point to the nearest target point
+        // (0 on the target)
+        let gap2: Vec<f32> = if work.points.len() == n_target {
+            vec![0.0; n_target]
         } else {
             let ttree = build_tree(&work.points[..n_target]);
-            let gap2 = PART_GAP_M * PART_GAP_M;
             work.points
                 .iter()
                 .enumerate()
                 .map(|(i, p)| {
-                    i >= n_target
-                        && ttree
+                    if i < n_target {
+                        0.0
+                    } else {
+                        ttree
                             .nearest_one::<SquaredEuclidean>(&[p.x, p.y, p.z])
                             .distance
-                            > gap2
+                    }
                 })
                 .collect()
         };
+        let far: Vec<bool> = gap2.iter().map(|d| *d > PART_GAP_M * PART_GAP_M).collect();
+        let walls = if cfg.walls {
+            let cands: Vec<(Point3<f32>, Vector3<f32>)> = (n_target..work.points.len())
+                .filter(|&i| gap2[i] > WALL_GAP_M * WALL_GAP_M && !on_support[i])
+                .map(|i| (work.points[i], normals[i]))
+                .collect();
+            Wall::fit(&cands, &work.points[..n_target], &intent.up)
+        } else {
+            Vec::new()
+        };
         Ok(Some(Prepared {
+            walls,
             work: work.points,
             normals,
             n_target,

@@ -28,6 +28,7 @@ mod post;
 pub mod report;
 pub mod select;
 mod support;
+mod walls;
 
 pub use antipodal::{AntipodalConfig, AntipodalGraspDetector, ScoreWeights};
 pub use collision::{CollisionChecker, collides_linear, collision_boxes};

@@ -502,6 +502,8 @@ impl OnnxGraspDetector {
             task: &cfg.task,
             support: None,
             bounds: None,
+            walls: &[],
+            free: None,
         };
         Ok(finish(cands, &fin, &checker, loc, &intent).0)
     }

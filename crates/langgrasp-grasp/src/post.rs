@@ -3,9 +3,11 @@
 
 use crate::antipodal::Candidate;
 use crate::collision::{CollisionChecker, PointGrid, collision_boxes};
+use crate::freespace::FreeSpace;
 use crate::nms::is_duplicate;
 use crate::select::{TaskConfig, task_rank};
 use crate::support::Support;
+use crate::walls::Wall;
 use langgrasp_core::{Grasp, GraspIntent, GraspTarget, Gripper, Localization};
 use nalgebra::{Point3, Vector3};
 use std::borrow::Cow;
@@ -24,6 +26,11 @@ pub(crate) struct Finish<'a> {
     /// Where a kept grasp's gripper can be (the targets' bounds widened by
     /// the gripper's reach); points outside are not checked. `None`: all.
     pub bounds: Option<(Vector3<f32>, Vector3<f32>)>,
+    /// Walls beside the target, continued where the camera saw no free
+    /// space ([`crate::walls`]).
+    pub walls: &'a [Wall],
+    /// What the camera saw to be free, for the walls.
+    pub free: Option<&'a FreeSpace>,
 }
 
 /// What [`finish`] did with the candidates it was given.
@@ -39,8 +46,9 @@ pub(crate) struct FinishStats {
 
 /// Ranks `cands` (sorted best quality first) for the intent, then walks
 /// them in rank order keeping each grasp that duplicates no kept grasp and
-/// collides neither with `checker` (the downsampled obstacles, with its
-/// margin) nor with the full-resolution context and region (no margin).
+/// collides neither with the support plane, a wall, `checker` (the
+/// downsampled obstacles, with its margin) nor the full-resolution context
+/// and region (no margin).
 pub(crate) fn finish(
     cands: Vec<Candidate>,
     f: &Finish<'_>,
@@ -94,6 +102,9 @@ pub(crate) fn finish(
         }
         if f.support
             .is_some_and(|s| s.lowest_height(&g, f.gripper, f.sweep_m) < 0.5 * s.clearance_m)
+            || f.walls
+                .iter()
+                .any(|w| w.blocks(&g, f.gripper, f.sweep_m, f.free))
             || checker.collides(&g)
             || exact(&g, &ctx_grid)
             || region_grid.as_ref().is_some_and(|r| exact(&g, r))
