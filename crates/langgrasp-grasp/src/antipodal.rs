@@ -92,7 +92,13 @@
 //!    of the points sampled on either pad past `z_t + part_overrun_m`
 //!    (3 across it, 3 along it) lie behind a surface the camera saw: past
 //!    the part is what the camera could not see (a bowl's inside behind
-//!    its near rim), where the rest of the object may be.
+//!    its near rim), where the rest of the object may be. Neither stop
+//!    applies to a part whose `z_t + part_overrun_m` lies less than
+//!    2.5 cm above the support: the parts of an item lying on the
+//!    support lie side by side, what is seen under a low part's top edge
+//!    is its own side (left off by a mask eroded at the outline: a knife's
+//!    handle seen from straight above), and the space beside it that its
+//!    top hides from the camera is its shadow.
 //! 5. **Contacts**, the way the judge of a real trial closes the pads: at
 //!    each jaw the content inside the pad's footprint (`|y| ≤ h/2`) within
 //!    `contact_band_m` of its extreme `x` is the contact patch. Its
@@ -212,6 +218,10 @@ const TOP_DOWN_COS: (f32, f32) = (0.5, 0.906);
 /// Highest a sample may lie above the support for the top-down family (a
 /// low item; a taller one is closed on from its sides), metres.
 const TOP_DOWN_MAX_HEIGHT_M: f32 = 0.04;
+/// A part whose seen bottom is lower than this above the support lies on
+/// it: what the camera could not see beside it is its shadow, not more of
+/// the object (step 4's part cap), metres.
+const LOW_PART_M: f32 = 0.025;
 /// A non-target point this far from every target point belongs to another
 /// part or item (nearer, it is the target's own edge mislabelled by the
 /// mask), metres.
@@ -1324,7 +1334,14 @@ impl Prepared {
                     // seen there, either pad going on past it into what the
                     // camera could not see (the inside of a bowl behind its
                     // near rim), where the rest of the object may be
+                    // (not where the part lies low on the support: its parts
+                    // lie side by side there, what is seen under its top
+                    // edge is its own side, which a mask eroded at the
+                    // outline leaves off, and the space beside it that its
+                    // top hides from a camera above is its shadow)
+                    let low = self.support.is_some() && hp + c * xn + stop * zn < LOW_PART_M;
                     if stop - l < b
+                        && !low
                         && (beyond >= PART_BEYOND_POINTS
                             || self.free.as_ref().is_some_and(|fs| {
                                 [-1.0f32, 1.0].into_iter().any(|sx| {
