@@ -344,3 +344,32 @@ fn an_apple_in_a_cabinet_corner_is_taken_clear_of_the_walls() {
         );
     }
 }
+
+/// Table 4's knife handle on the table, localized by the paper's expansion,
+/// at four trial seeds where every grasp used to be given up. At 48 and
+/// 177 the knife lies almost under the camera: its handle's sides are
+/// barely seen, the mask leaves them off, and the part cap took them for
+/// more of the knife under the handle, stopping the fingertips 4 mm into
+/// a 15 mm handle. At 44 and 61 RANSAC joined the ring of table around
+/// the handle to the blade 7 mm up, a support plane 18° out of level that
+/// the handle sank into. Now each is held by its handle.
+#[test]
+fn a_knife_handle_lying_under_the_camera_is_grasped() {
+    use langgrasp::config::Strategy;
+    use langgrasp::eval::localization_experiment;
+    for seed in [48u64, 177, 44, 61] {
+        let rows = localization_experiment(
+            &Config::default(),
+            &[Strategy::Expansion],
+            1,
+            seed,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let row = rows
+            .into_iter()
+            .find(|r| r.target == "fruit knife handle")
+            .unwrap();
+        assert_eq!(row.successes, 1, "seed {seed}: {:?}", row.failures);
+    }
+}

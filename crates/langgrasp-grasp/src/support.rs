@@ -10,7 +10,14 @@
 //! non-target points, then refitted by least squares on the points within
 //! `max(2σ̂, 1.5 mm)` of it, three times (RANSAC's 4 mm inlier band takes
 //! in the feet of walls and the undersides of items lying on the support,
-//! all above it, and tilts by up to a degree for them); points of height `h = n·p + d < band` are dropped
+//! all above it, and tilts by up to a degree for them); when RANSAC's
+//! plane is more than [`LEVEL_TILT_DEG`] out of level and the level plane
+//! (normal `up`) at the height holding the most points within 4 mm holds
+//! at least [`LEVEL_SHARE`] as many, the refit starts from the level plane
+//! instead (in the narrow ring an expansion keeps around a
+//! low item, RANSAC can join the table on one side to a flat neighbour on
+//! the other: a knife's blade 7 mm up gave a plane 18° out of level, and
+//! the knife's handle sank into it). Points of height `h = n·p + d < band` are dropped
 //! from the obstacles and the contents (`band = clamp(3σ̂, …)`, with
 //! `σ̂ = 1.4826 · median|h|` over the points within 1 cm of the plane),
 //! and the gripper is kept `clearance` above the plane exactly: for a box
@@ -51,7 +58,9 @@ impl Support {
     /// Fits the support plane: up to three RANSAC planes are tried on
     /// `points` (each after removing the previous one's inliers); the first
     /// within [`MAX_TILT_DEG`] of `up` that has most of `target` above it
-    /// wins. `None` when there is none.
+    /// wins, or the level plane in its place when it holds nearly as many
+    /// points and has the target above it too (see the module docs).
+    /// `None` when there is none.
     pub fn fit(
         points: &[Point3<f32>],
         target: &[Point3<f32>],
@@ -81,6 +90,22 @@ impl Support {
             let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
             let above = target.iter().filter(|p| h(p) > -0.01).count();
             if normal.dot(up) >= cos_tilt && above * 10 >= target.len() * 8 {
+                // the level plane holding the most points, when it holds
+                // nearly as many: in a narrow ring around a low item RANSAC
+                // can join the table on one side to a flat neighbour (a
+                // knife's blade) on the other
+                if normal.dot(up) < LEVEL_TILT_DEG.to_radians().cos()
+                    && let Some((lc, ld)) = level_plane(&rest, up)
+                {
+                    let ul = *up;
+                    let hl = |p: &Point3<f32>| ul.dot(&p.coords) + ld;
+                    let above_l = target.iter().filter(|p| hl(p) > -0.01).count();
+                    if lc as f32 >= LEVEL_SHARE * fit.inliers.len() as f32
+                        && above_l * 10 >= target.len() * 8
+                    {
+                        (normal, d) = (ul, ld);
+                    }
+                }
                 (normal, d) = trimmed_refit(&rest, normal, d, up, cos_tilt);
                 let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
                 let mut res: Vec<f32> = rest
@@ -147,6 +172,31 @@ fn upward(plane: &Plane, up: &Vector3<f32>) -> (Vector3<f32>, f32) {
         (n, plane.d)
     }
 }
+
+/// The level plane (normal `up`) holding the most of `points` within
+/// RANSAC's 4 mm: their count and its offset (the median height of those
+/// points, negated).
+fn level_plane(points: &[Point3<f32>], up: &Vector3<f32>) -> Option<(usize, f32)> {
+    let mut hs: Vec<f32> = points.iter().map(|p| up.dot(&p.coords)).collect();
+    hs.sort_unstable_by(f32::total_cmp);
+    let (mut lo, mut best, mut at) = (0usize, 0usize, 0usize);
+    for hi in 0..hs.len() {
+        while hs[hi] - hs[lo] > 0.008 {
+            lo += 1;
+        }
+        if hi + 1 - lo > best {
+            (best, at) = (hi + 1 - lo, (lo + hi) / 2);
+        }
+    }
+    (best > 0).then(|| (best, -hs[at]))
+}
+
+/// Share of RANSAC's inliers the level plane must hold to be taken instead
+/// of a RANSAC plane more than [`LEVEL_TILT_DEG`] out of level
+/// ([`Support::fit`]).
+const LEVEL_SHARE: f32 = 0.8;
+/// A RANSAC plane less out of level than this is kept, degrees.
+const LEVEL_TILT_DEG: f32 = 5.0;
 
 /// Rounds of [`trimmed_refit`].
 const REFIT_ROUNDS: usize = 3;
@@ -283,5 +333,43 @@ mod tests {
         // an item below the only plane: no support
         let below: Vec<Point3<f32>> = item.iter().map(|p| p - Vector3::z() * 0.03).collect();
         assert!(Support::fit(&table, &below, &up, 0.003, 0.008, 0.002).is_none());
+    }
+
+    /// A narrow ring of table around a low item, a flat neighbour 7 mm up
+    /// on one side and the table there mostly out of the ring: a plane
+    /// through the table on the left and the neighbour on the right holds
+    /// more points than the table, 7° out of level. The level table is
+    /// taken.
+    #[test]
+    fn a_flat_neighbour_does_not_tilt_the_table() {
+        let mut pts = Vec::new();
+        for j in 0..10 {
+            let y = -0.02 + 0.004 * j as f32;
+            for i in 0..20 {
+                // table left of the item, 200 points
+                pts.push(Point3::new(-0.02 + 0.001 * i as f32, y, 0.0));
+            }
+            for i in 0..10 {
+                // a blade 7 mm up, 100 points
+                pts.push(Point3::new(0.035 + 0.001 * i as f32, y, 0.007));
+            }
+            for i in 0..8 {
+                // table right of the blade, 80 points
+                pts.push(Point3::new(0.07 + 0.0015 * i as f32, y, 0.0));
+            }
+        }
+        let item: Vec<Point3<f32>> = (0..30)
+            .map(|i| Point3::new(0.001 * i as f32, 0.0, 0.015))
+            .collect();
+        let up = Vector3::z();
+        let s = Support::fit(&pts, &item, &up, 0.005, 0.008, 0.002).unwrap();
+        let tilt = s.normal.dot(&up).min(1.0).acos().to_degrees();
+        assert!(tilt < 0.5, "tilted by {tilt}°");
+        assert!(s.height(&Point3::new(0.05, 0.0, 0.0)).abs() < 1e-3);
+        let (n, d) = level_plane(&pts, &up).unwrap();
+        // (the table and the blade lie within 4 mm of one level plane; its
+        // offset is their median height, the table's)
+        assert_eq!(n, 380);
+        assert!(d.abs() < 1e-6);
     }
 }
