@@ -319,9 +319,9 @@ pub struct AntipodalConfig {
     /// Fit a support plane (table, shelf) under the target and treat it
     /// analytically (step 1 of the module docs).
     pub support_plane: bool,
-    /// Fit the walls beside the target (a cabinet's boards) and keep the
-    /// gripper out of them where the camera saw no free space
-    /// ([`crate::walls`]).
+    /// Look for the walls beside the target (a cabinet's boards, seen in
+    /// strips around it) and keep the gripper out of them where the camera
+    /// saw no free space (step 1 of the module docs).
     pub walls: bool,
     /// Least and most height band above the support plane whose points are
     /// the support itself (the band is `3σ̂` of the plane's residuals,
@@ -751,7 +751,7 @@ struct Prepared {
     near: NearGrid,
     /// What the camera saw to be free.
     free: Option<FreeSpace>,
-    /// Walls beside the target ([`crate::walls`]).
+    /// Walls beside the target (the `walls` module).
     walls: Vec<Wall>,
     /// Per work point: a non-target point farther than [`PART_GAP_M`] from
     /// every target point (another part of the object, or another item);

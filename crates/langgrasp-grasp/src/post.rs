@@ -27,7 +27,7 @@ pub(crate) struct Finish<'a> {
     /// the gripper's reach); points outside are not checked. `None`: all.
     pub bounds: Option<(Vector3<f32>, Vector3<f32>)>,
     /// Walls beside the target, continued where the camera saw no free
-    /// space ([`crate::walls`]).
+    /// space (the `walls` module).
     pub walls: &'a [Wall],
     /// What the camera saw to be free, for the walls.
     pub free: Option<&'a FreeSpace>,
