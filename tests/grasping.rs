@@ -1,8 +1,9 @@
 //! Grasps in the simulated world that used to fail, kept holding.
 
 use langgrasp::config::Config;
+use langgrasp::config::Strategy;
 use langgrasp::core::pipeline::ExecutionReport;
-use langgrasp::eval::e2e_session;
+use langgrasp::eval::{LocalizationRow, e2e_session, localization_experiment};
 use langgrasp::session::SimSession;
 use langgrasp::sim::{SceneSpec, WorldEvent};
 use langgrasp_core::TurnReason::{NoGraspOnPart, NotHeldOnPart, PartNotInView};
@@ -314,6 +315,14 @@ fn a_second_turn_follows_a_handle_that_slips_after_the_first() {
     assert!(failure.contains("slipped"), "{failure}");
 }
 
+/// The expansion row of Table 4's `target` ("apple", "fruit knife
+/// handle", …) at one trial seed (`eval localization --trials 1 --seed S`).
+fn table4_expansion_row(config: &Config, seed: u64, target: &str) -> LocalizationRow {
+    let rows =
+        localization_experiment(config, &[Strategy::Expansion], 1, seed, &mut |_, _| {}).unwrap();
+    rows.into_iter().find(|r| r.target == target).unwrap()
+}
+
 /// Table 4's apple in the cabinet, localized by the paper's expansion (the
 /// dilated mask only), at four trial seeds (`eval localization --seed S
 /// --trials 1`) where it stands in a corner, 4–30 mm from the back and
@@ -324,13 +333,7 @@ fn a_second_turn_follows_a_handle_that_slips_after_the_first() {
 /// continued where the camera saw no free space, the top grasp holds.
 #[test]
 fn an_apple_in_a_cabinet_corner_is_taken_clear_of_the_walls() {
-    use langgrasp::config::Strategy;
-    use langgrasp::eval::localization_experiment;
-    let apple_row = |config: &Config, seed: u64| {
-        let rows = localization_experiment(config, &[Strategy::Expansion], 1, seed, &mut |_, _| {})
-            .unwrap();
-        rows.into_iter().find(|r| r.target == "apple").unwrap()
-    };
+    let apple_row = |config: &Config, seed: u64| table4_expansion_row(config, seed, "apple");
     let mut without = Config::default();
     without.detector.walls = false;
     for seed in [21u64, 26, 101, 155] {
@@ -355,21 +358,8 @@ fn an_apple_in_a_cabinet_corner_is_taken_clear_of_the_walls() {
 /// the handle sank into. Now each is held by its handle.
 #[test]
 fn a_knife_handle_lying_under_the_camera_is_grasped() {
-    use langgrasp::config::Strategy;
-    use langgrasp::eval::localization_experiment;
     for seed in [48u64, 177, 44, 61] {
-        let rows = localization_experiment(
-            &Config::default(),
-            &[Strategy::Expansion],
-            1,
-            seed,
-            &mut |_, _| {},
-        )
-        .unwrap();
-        let row = rows
-            .into_iter()
-            .find(|r| r.target == "fruit knife handle")
-            .unwrap();
+        let row = table4_expansion_row(&Config::default(), seed, "fruit knife handle");
         assert_eq!(row.successes, 1, "seed {seed}: {:?}", row.failures);
     }
 }

@@ -102,9 +102,7 @@ pub(crate) fn finish(
         }
         if f.support
             .is_some_and(|s| s.lowest_height(&g, f.gripper, f.sweep_m) < 0.5 * s.clearance_m)
-            || f.walls
-                .iter()
-                .any(|w| w.blocks(&g, f.gripper, f.sweep_m, f.free))
+            || crate::walls::any_blocks(f.walls, &g, f.gripper, f.sweep_m, f.free)
             || checker.collides(&g)
             || exact(&g, &ctx_grid)
             || region_grid.as_ref().is_some_and(|r| exact(&g, r))

@@ -43,6 +43,8 @@ pub(crate) struct Support {
     pub clearance_m: f32,
 }
 
+/// RANSAC's inlier distance, metres.
+const INLIER_M: f32 = 0.004;
 /// Largest angle between the support's normal and `up`, degrees.
 const MAX_TILT_DEG: f32 = 20.0;
 /// Fewest inliers of a support plane.
@@ -77,7 +79,7 @@ impl Support {
             }
             let cloud = PointCloud::from_points(rest.clone());
             let params = RansacParams {
-                distance_m: 0.004,
+                distance_m: INLIER_M,
                 max_iterations: 300,
                 seed: round,
                 ..RansacParams::default()
@@ -87,24 +89,17 @@ impl Support {
                 return None;
             }
             let (mut normal, mut d) = upward(&fit.plane, up);
-            let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
-            let above = target.iter().filter(|p| h(p) > -0.01).count();
-            if normal.dot(up) >= cos_tilt && above * 10 >= target.len() * 8 {
+            if normal.dot(up) >= cos_tilt && mostly_above(target, &normal, d) {
                 // the level plane holding the most points, when it holds
                 // nearly as many: in a narrow ring around a low item RANSAC
                 // can join the table on one side to a flat neighbour (a
                 // knife's blade) on the other
                 if normal.dot(up) < LEVEL_TILT_DEG.to_radians().cos()
                     && let Some((lc, ld)) = level_plane(&rest, up)
+                    && lc as f32 >= LEVEL_SHARE * fit.inliers.len() as f32
+                    && mostly_above(target, up, ld)
                 {
-                    let ul = *up;
-                    let hl = |p: &Point3<f32>| ul.dot(&p.coords) + ld;
-                    let above_l = target.iter().filter(|p| hl(p) > -0.01).count();
-                    if lc as f32 >= LEVEL_SHARE * fit.inliers.len() as f32
-                        && above_l * 10 >= target.len() * 8
-                    {
-                        (normal, d) = (ul, ld);
-                    }
+                    (normal, d) = (*up, ld);
                 }
                 (normal, d) = trimmed_refit(&rest, normal, d, up, cos_tilt);
                 let h = |p: &Point3<f32>| normal.dot(&p.coords) + d;
@@ -173,22 +168,40 @@ fn upward(plane: &Plane, up: &Vector3<f32>) -> (Vector3<f32>, f32) {
     }
 }
 
+/// Whether at least 80 % of `target` lies above the plane `n·p + d = 0`
+/// (less than 1 cm below it counts).
+fn mostly_above(target: &[Point3<f32>], n: &Vector3<f32>, d: f32) -> bool {
+    let above = target
+        .iter()
+        .filter(|p| n.dot(&p.coords) + d > -0.01)
+        .count();
+    above * 10 >= target.len() * 8
+}
+
 /// The level plane (normal `up`) holding the most of `points` within
-/// RANSAC's 4 mm: their count and its offset (the median height of those
+/// [`INLIER_M`]: their count and its offset (the median height of those
 /// points, negated).
 fn level_plane(points: &[Point3<f32>], up: &Vector3<f32>) -> Option<(usize, f32)> {
     let mut hs: Vec<f32> = points.iter().map(|p| up.dot(&p.coords)).collect();
     hs.sort_unstable_by(f32::total_cmp);
-    let (mut lo, mut best, mut at) = (0usize, 0usize, 0usize);
-    for hi in 0..hs.len() {
-        while hs[hi] - hs[lo] > 0.008 {
+    let (lo, count) = densest_run(&hs, 2.0 * INLIER_M);
+    (count > 0).then(|| (count, -hs[lo + (count - 1) / 2]))
+}
+
+/// The first longest run of `sorted` (ascending) spanning at most
+/// `width`: its start and length (`(0, 0)` when empty). The support's level
+/// plane and the walls' offsets ([`crate::walls`]) are found with it.
+pub(crate) fn densest_run(sorted: &[f32], width: f32) -> (usize, usize) {
+    let (mut lo, mut best) = (0usize, (0usize, 0usize));
+    for hi in 0..sorted.len() {
+        while sorted[hi] - sorted[lo] > width {
             lo += 1;
         }
-        if hi + 1 - lo > best {
-            (best, at) = (hi + 1 - lo, (lo + hi) / 2);
+        if hi + 1 - lo > best.1 {
+            best = (lo, hi + 1 - lo);
         }
     }
-    (best > 0).then(|| (best, -hs[at]))
+    best
 }
 
 /// Share of RANSAC's inliers the level plane must hold to be taken instead

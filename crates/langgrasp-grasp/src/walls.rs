@@ -30,6 +30,7 @@
 
 use crate::collision::collision_boxes;
 use crate::freespace::{FreeSpace, Seen};
+use crate::support::densest_run;
 use langgrasp_core::{Grasp, Gripper, GripperBox};
 use nalgebra::{Point3, Vector3};
 
@@ -146,14 +147,9 @@ impl Wall {
                     continue;
                 }
                 offs.sort_unstable_by(f32::total_cmp);
-                let mut lo = 0usize;
-                for hi in 0..offs.len() {
-                    while offs[hi] - offs[lo] > 2.0 * INLIER_M {
-                        lo += 1;
-                    }
-                    if hi + 1 - lo > best {
-                        (best, n, d) = (hi + 1 - lo, dir, offs[(lo + hi) / 2]);
-                    }
+                let (lo, count) = densest_run(&offs, 2.0 * INLIER_M);
+                if count > best {
+                    (best, n, d) = (count, dir, offs[lo + (count - 1) / 2]);
                 }
             }
             if best < MIN_WALL_POINTS {
@@ -208,6 +204,7 @@ impl Wall {
     /// Whether the gripper of `grasp`, its boxes swept back by `sweep_m`,
     /// reaches into the wall where the camera did not see free space
     /// (anywhere beyond the plane when `free` is `None`).
+    #[cfg(test)]
     pub fn blocks(
         &self,
         grasp: &Grasp,
@@ -215,9 +212,7 @@ impl Wall {
         sweep_m: f32,
         free: Option<&FreeSpace>,
     ) -> bool {
-        collision_boxes(gripper, grasp.width_m, grasp.depth_m, sweep_m, 0.0)
-            .iter()
-            .any(|b| self.box_blocked(grasp, b, free))
+        any_blocks(std::slice::from_ref(self), grasp, gripper, sweep_m, free)
     }
 
     fn box_blocked(&self, grasp: &Grasp, b: &GripperBox, free: Option<&FreeSpace>) -> bool {
@@ -256,6 +251,25 @@ impl Wall {
         }
         false
     }
+}
+
+/// Whether the gripper of `grasp`, its boxes swept back by `sweep_m` (built
+/// once for all the walls), reaches into any of `walls` where the camera
+/// did not see free space.
+pub(crate) fn any_blocks(
+    walls: &[Wall],
+    grasp: &Grasp,
+    gripper: &Gripper,
+    sweep_m: f32,
+    free: Option<&FreeSpace>,
+) -> bool {
+    if walls.is_empty() {
+        return false;
+    }
+    let boxes = collision_boxes(gripper, grasp.width_m, grasp.depth_m, sweep_m, 0.0);
+    walls
+        .iter()
+        .any(|w| boxes.iter().any(|b| w.box_blocked(grasp, b, free)))
 }
 
 /// The level direction across which the points spread least: the minor
