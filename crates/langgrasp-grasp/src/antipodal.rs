@@ -772,6 +772,62 @@ struct FamilyPoint {
     idx: u32,
 }
 
+/// Which of a family's points can lie in the hand slab of one of its
+/// approaches (step 4 of the module docs): within `reach_x` of the closing
+/// axis, and, turned by one of the approaches, within `reach_y` of the
+/// hand's midplane and short of `z_far` along the approach.
+struct SlabFilter {
+    reach_x: f32,
+    reach_y: f32,
+    z_far: f32,
+}
+
+impl SlabFilter {
+    /// Writes the points of `src` that may lie in the slab of one of the
+    /// approach `turns` (`(c, s)`: `y = c·u + s·v`, `z = c·v − s·u`) to
+    /// the front of `out`, in order; returns how many. Branch-free: every
+    /// point is written, the kept ones advance the length (`out` is at
+    /// least as long as `src`). The slab tests are the ones the approach
+    /// loop makes, so it keeps the same points from the shorter list.
+    fn compact(
+        &self,
+        out: &mut [FamilyPoint],
+        turns: &[(f32, f32)],
+        src: impl Iterator<Item = FamilyPoint>,
+    ) -> usize {
+        match turns {
+            [] => 0,
+            [a] => self.compact_n(out, [*a], src),
+            [a, b] => self.compact_n(out, [*a, *b], src),
+            [a, b, c] => self.compact_n(out, [*a, *b, *c], src),
+            // (more approaches than the defaults give: only the closing
+            // axis is tested here)
+            _ => self.compact_n(out, [], src),
+        }
+    }
+
+    #[inline(always)]
+    fn compact_n<const N: usize>(
+        &self,
+        out: &mut [FamilyPoint],
+        turns: [(f32, f32); N],
+        src: impl Iterator<Item = FamilyPoint>,
+    ) -> usize {
+        let mut kept = 0;
+        for q in src {
+            let mut slab = N == 0;
+            for &(c, sn) in &turns {
+                let yy = c * q.u + sn * q.v;
+                let zz = c * q.v - sn * q.u;
+                slab |= (yy.abs() <= self.reach_y) & (zz < self.z_far);
+            }
+            out[kept] = q;
+            kept += usize::from((q.x.abs() <= self.reach_x) & slab);
+        }
+        kept
+    }
+}
+
 /// A point of the hand slab: position in the hand frame and its index.
 #[derive(Clone, Copy, Default)]
 struct SlabPoint {
@@ -1172,36 +1228,45 @@ impl Prepared {
             // (y0, z0); an approach z = c·z0 − s·y0 then has
             // y = c·u + s·v and z = c·v − s·u
             let y0 = z0.cross(&x);
-            // (branch-free compaction: every point is written, the kept
-            // ones advance the length)
-            let mut kept = 0;
-            match roll {
+            // the reachable approaches' turns (c, s) of the base frame; a
+            // point is kept for the family only if it lies in the slab of
+            // one of them (the slabs are strips through p in the (y0, z0)
+            // plane: most of the neighbourhood is in none of them)
+            let turns: Vec<(f32, f32)> = zs
+                .iter()
+                .filter(|z| z.dot(&s.intent.up) <= up_lim && z.dot(&ray) >= cam_lim)
+                .map(|z| (z.dot(&z0), -z.dot(&y0)))
+                .collect();
+            let slabs = SlabFilter {
+                reach_x: s.reach_x,
+                reach_y: s.reach_y,
+                z_far,
+            };
+            let kept = match roll {
                 // a roll family: x = cφ·t1 + sφ·t2, z0 = a0, y0 = sφ·t1 − cφ·t2
-                Some((cp, sp)) => {
-                    for (&[a, b, v], &(_, idx)) in base.iter().zip(&neigh) {
-                        let xx = cp * a + sp * b;
-                        filtered[kept] = FamilyPoint {
-                            x: xx,
+                Some((cp, sp)) => slabs.compact(
+                    &mut filtered,
+                    &turns,
+                    base.iter()
+                        .zip(&neigh)
+                        .map(|(&[a, b, v], &(_, idx))| FamilyPoint {
+                            x: cp * a + sp * b,
                             u: sp * a - cp * b,
                             v,
                             idx,
-                        };
-                        kept += usize::from(xx.abs() <= s.reach_x);
-                    }
-                }
-                None => {
-                    for &(d, idx) in &neigh {
-                        let xx = d.dot(&x);
-                        filtered[kept] = FamilyPoint {
-                            x: xx,
-                            u: d.dot(&y0),
-                            v: d.dot(&z0),
-                            idx,
-                        };
-                        kept += usize::from(xx.abs() <= s.reach_x);
-                    }
-                }
-            }
+                        }),
+                ),
+                None => slabs.compact(
+                    &mut filtered,
+                    &turns,
+                    neigh.iter().map(|&(d, idx)| FamilyPoint {
+                        x: d.dot(&x),
+                        u: d.dot(&y0),
+                        v: d.dot(&z0),
+                        idx,
+                    }),
+                ),
+            };
             let filtered = &filtered[..kept];
             tried += zs.len();
             for z in zs {
@@ -2199,8 +2264,8 @@ fn principal_axis(points: impl Iterator<Item = Point3<f32>>) -> Vector3<f32> {
 #[cfg(test)]
 mod tests {
     use super::{
-        AntipodalConfig, Content, SlabPoint, friction_score, hidden_faces, lanes_min, run_around,
-        run_by_sorting,
+        AntipodalConfig, Content, FamilyPoint, SlabFilter, SlabPoint, friction_score, hidden_faces,
+        lanes_min, run_around, run_by_sorting,
     };
     use nalgebra::Vector3;
 
@@ -2278,6 +2343,54 @@ mod tests {
         let shuffled = [0.025, -0.01, 0.03, -0.02, 0.02, -0.015];
         assert_eq!(run_around(&shuffled, -0.012, 0.01), (-0.02, -0.01));
         assert_eq!(run_around(&shuffled, 0.5, 0.01), (0.02, 0.03));
+    }
+
+    /// The family's compaction keeps, in order, exactly the points that
+    /// the closing-axis test and some approach's slab test keep, for none,
+    /// one, two, three and more approaches.
+    #[test]
+    fn a_family_keeps_the_points_of_some_approach_slab() {
+        let mut u = crate::test_uniform(5);
+        let mut next = move || 0.2 * (u() - 0.5);
+        let pts: Vec<FamilyPoint> = (0..500)
+            .map(|i| FamilyPoint {
+                x: next(),
+                u: next(),
+                v: next(),
+                idx: i,
+            })
+            .collect();
+        let f = SlabFilter {
+            reach_x: 0.06,
+            reach_y: 0.012,
+            z_far: 0.05,
+        };
+        let turn = |deg: f32| (deg.to_radians().cos(), deg.to_radians().sin());
+        let all = [turn(0.0), turn(30.0), turn(-30.0), turn(60.0)];
+        for n in 0..=all.len() {
+            let turns = &all[..n];
+            let mut out = vec![FamilyPoint::default(); pts.len()];
+            let kept = f.compact(&mut out, turns, pts.iter().copied());
+            let got: Vec<u32> = out[..kept].iter().map(|q| q.idx).collect();
+            let want: Vec<u32> = pts
+                .iter()
+                .filter(|q| {
+                    q.x.abs() <= f.reach_x
+                        && (n > 3
+                            || turns.iter().any(|&(c, sn)| {
+                                (c * q.u + sn * q.v).abs() <= f.reach_y
+                                    && c * q.v - sn * q.u < f.z_far
+                            }))
+                        && n > 0
+                })
+                .map(|q| q.idx)
+                .collect();
+            assert_eq!(got, want, "{n} approaches");
+            // a thin slab keeps few of a neighbourhood
+            if (1..=3).contains(&n) {
+                assert!(kept > 0 && kept < pts.len() / 2, "{n}: {kept}");
+            }
+        }
     }
 
     #[test]
