@@ -1088,11 +1088,16 @@ impl Prepared {
         let r_axis = cfg.gripper.max_opening_m * 0.5;
         let r_axis2 = r_axis * r_axis;
         let n_target = self.n_target as u32;
-        let local = || {
-            neigh
-                .iter()
-                .filter(move |(d, idx)| *idx < n_target && d.norm_squared() <= r_axis2)
-        };
+        // (branch-free compaction, as the families' below: the two passes
+        // over the target nearby then walk a list a fraction as long)
+        let mut near_target = vec![(Vector3::zeros(), 0u32); neigh.len()];
+        let mut kept = 0;
+        for &(d, idx) in &neigh {
+            near_target[kept] = (d, idx);
+            kept += usize::from((idx < n_target) & (d.norm_squared() <= r_axis2));
+        }
+        near_target.truncate(kept);
+        let local = || near_target.iter();
         // the normal smoothed over the face nearby (neighbours within
         // `smooth_radius_m` whose normals agree within 30°), snapped to `up`
         // when it is within `snap_up_deg` of it (levelled when within that
