@@ -193,7 +193,7 @@
 
 use crate::collision::{CollisionChecker, build_tree};
 use crate::error::GraspError;
-use crate::freespace::{FreeSpace, estimate_pitch, finger_occlusion, occluded_share};
+use crate::freespace::{FreeSpace, estimate_pitch, finger_occluded, occluded_share};
 use crate::near::NearGrid;
 use crate::post::{Finish, finish};
 use crate::report::{DetectionReport, Rejection, Tally};
@@ -1721,7 +1721,7 @@ impl Prepared {
         // a finger mostly behind what the camera saw is in the item, or in
         // whatever the item hides
         if let Some(fs) = &self.free
-            && finger_occlusion(fs, &grasp, g, cfg.occluder_depth_m) > cfg.max_finger_occluded
+            && finger_occluded(fs, &grasp, g, cfg.occluder_depth_m, cfg.max_finger_occluded)
         {
             return Err(Rejection::FingerOccluded);
         }

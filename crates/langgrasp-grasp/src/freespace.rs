@@ -229,27 +229,41 @@ pub(crate) fn occluded_share(
     occluded as f32 / n.max(1) as f32
 }
 
-/// The larger of the two fingers' shares (at the grasp pose, no sweep, on
-/// a 2 × 2 × 4 grid of points each) that lie behind a surface the camera
+/// Whether either finger (at the grasp pose, no sweep, on a 2 × 2 × 4 grid
+/// of points each) lies more than `max_share` behind a surface the camera
 /// saw, by no more than `depth_m` along the view axis: a finger there is
 /// in the item that hides it, or in what the item hides. A point further
 /// behind is not in that item (it stands well in front of the grasp: a
 /// mug in front of a roll of tape); what is there is unknown, as where
-/// nothing was seen.
-pub(crate) fn finger_occlusion(
+/// nothing was seen. A finger's count stops as soon as it decides.
+pub(crate) fn finger_occluded(
     fs: &FreeSpace,
     grasp: &Grasp,
     gripper: &Gripper,
     depth_m: f32,
-) -> f32 {
+    max_share: f32,
+) -> bool {
+    const POINTS: usize = 16;
+    // occluded points that make a finger's share exceed `max_share`
+    let need = (0..=POINTS)
+        .find(|&k| k as f32 / POINTS as f32 > max_share)
+        .unwrap_or(POINTS + 1);
+    if need > POINTS {
+        return false;
+    }
     let boxes = gripper.boxes(grasp.width_m, grasp.depth_m);
-    let mut worst = 0.0f32;
+    let t = |c: usize, s: usize| (c as f32 + 0.5) / s as f32 * 2.0 - 1.0;
     for b in [&boxes.left_finger, &boxes.right_finger] {
-        let mut occluded = 0usize;
-        for i in 0..2 {
+        let (mut occluded, mut left) = (0usize, POINTS);
+        'finger: for i in 0..2 {
             for j in 0..2 {
                 for l in 0..4 {
-                    let t = |c: usize, s: usize| (c as f32 + 0.5) / s as f32 * 2.0 - 1.0;
+                    if occluded >= need {
+                        return true;
+                    }
+                    if occluded + left < need {
+                        break 'finger;
+                    }
                     let local = b.center
                         + Vector3::new(
                             t(i, 2) * b.half_extents.x,
@@ -258,12 +272,15 @@ pub(crate) fn finger_occlusion(
                         );
                     let gap = fs.hidden_gap(&(grasp.pose * local));
                     occluded += usize::from(gap.is_some_and(|g| g <= depth_m));
+                    left -= 1;
                 }
             }
         }
-        worst = worst.max(occluded as f32 / 16.0);
+        if occluded >= need {
+            return true;
+        }
     }
-    worst
+    false
 }
 
 /// The estimated angular pitch of the observations: `raw` points on the
@@ -320,11 +337,16 @@ mod tests {
                 gripper.finger_width_m,
             )
             .unwrap();
-            finger_occlusion(&fs, &g, &gripper, 0.085)
+            (
+                finger_occluded(&fs, &g, &gripper, 0.085, 0.3),
+                finger_occluded(&fs, &g, &gripper, 0.085, 0.99),
+                finger_occluded(&fs, &g, &gripper, 0.085, 1.0),
+            )
         };
-        assert_eq!(finger_at(1.05), 1.0);
-        assert_eq!(finger_at(1.15), 0.0);
-        assert_eq!(finger_at(0.95), 0.0);
+        // wholly in the wall: over any share short of all of it
+        assert_eq!(finger_at(1.05), (true, true, false));
+        assert_eq!(finger_at(1.15), (false, false, false));
+        assert_eq!(finger_at(0.95), (false, false, false));
         let pitch = estimate_pitch(10_000, 1_111, 0.006, 1.0);
         assert!((pitch - 0.002).abs() < 1e-4, "{pitch}");
     }
