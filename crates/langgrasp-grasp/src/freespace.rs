@@ -24,11 +24,14 @@
 //! denser).
 
 use crate::collision::collision_boxes;
-use langgrasp_core::{Grasp, Gripper};
-use nalgebra::{Point3, Vector3};
+use langgrasp_core::{Grasp, Gripper, GripperBox};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 /// Most cells along either side of the buffer.
 const MAX_SIDE: usize = 1024;
+
+/// Most sample points along one axis of a gripper box.
+const BOX_CELLS: usize = 8;
 
 /// What the camera saw at a point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -157,6 +160,12 @@ impl FreeSpace {
     #[inline]
     fn cell_of(&self, p: &Point3<f32>) -> Option<(usize, f32)> {
         let (a, b, r) = self.project(p)?;
+        self.cell_at(a, b, r)
+    }
+
+    /// The cell of tangent-plane coordinates `(a, b)`, with the depth `r`.
+    #[inline]
+    fn cell_at(&self, a: f32, b: f32, r: f32) -> Option<(usize, f32)> {
         let i = (a - self.a0) * self.inv_cell;
         let j = (b - self.b0) * self.inv_cell;
         // (non-negative, so truncation is the floor)
@@ -176,9 +185,70 @@ impl FreeSpace {
         near.is_finite().then_some((r, near))
     }
 
+    /// The depths (as [`FreeSpace::depths`]) of the cell-centred
+    /// `n[0] × n[1] × n[2]` grid (at most [`BOX_CELLS`] a side) of points
+    /// in box `b` of a gripper at
+    /// `pose`, handed to `f` in order until it returns `false`.
+    ///
+    /// The points are an affine grid, so their offsets from the camera
+    /// along `f`, `e1` and `e2` are sums of one term per grid axis, taken
+    /// once per box: a point costs three sums of three and a division.
+    pub(crate) fn visit_box(
+        &self,
+        pose: &Isometry3<f32>,
+        b: &GripperBox,
+        n: [usize; 3],
+        mut f: impl FnMut(Option<(f32, f32)>) -> bool,
+    ) {
+        let rot = pose.rotation.to_rotation_matrix();
+        let m = rot.matrix();
+        let c = pose * b.center - self.cam;
+        let proj = |v: Vector3<f32>| Vector3::new(v.dot(&self.f), v.dot(&self.e1), v.dot(&self.e2));
+        let base = proj(c);
+        // a grid axis' terms: the offsets of its cell centres, projected
+        // (at most `BOX_CELLS` along an axis)
+        let terms = |axis: usize| {
+            let cells = n[axis].min(BOX_CELLS);
+            let along = proj(m.column(axis) * b.half_extents[axis]);
+            let mut t = [Vector3::zeros(); BOX_CELLS];
+            for (i, ti) in t.iter_mut().enumerate().take(cells) {
+                *ti = along * ((i as f32 + 0.5) / cells as f32 * 2.0 - 1.0);
+            }
+            (t, cells)
+        };
+        let ((tx, nx), (ty, ny), (tz, nz)) = (terms(0), terms(1), terms(2));
+        for ux in &tx[..nx] {
+            for uy in &ty[..ny] {
+                let row = base + ux + uy;
+                for uz in &tz[..nz] {
+                    let q = row + uz;
+                    let depths = if q.x <= 1e-3 {
+                        None
+                    } else {
+                        let inv = 1.0 / q.x;
+                        self.cell_at(q.y * inv, q.z * inv, q.x).and_then(|(k, r)| {
+                            let near = self.near[k];
+                            near.is_finite().then_some((r, near))
+                        })
+                    };
+                    if !f(depths) {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether depths `(r, near)` lie behind the surface seen (see
+    /// [`FreeSpace::seen`]).
+    #[inline]
+    fn behind(&self, (r, near): (f32, f32)) -> bool {
+        r > near + self.tol
+    }
+
     /// How far `q` lies behind the nearest surface seen on its ray, along
     /// the view axis; `None` unless `q` is occluded.
-    #[inline]
+    #[cfg(test)]
     pub(crate) fn hidden_gap(&self, q: &Point3<f32>) -> Option<f32> {
         let (r, near) = self.depths(q)?;
         (r > near + self.tol).then_some(r - near)
@@ -209,22 +279,12 @@ pub(crate) fn occluded_share(
     let boxes = collision_boxes(gripper, grasp.width_m, grasp.depth_m, sweep_m, 0.0);
     let (mut n, mut occluded) = (0usize, 0usize);
     for (k, b) in boxes.iter().enumerate() {
-        let (sx, sy, sz) = if k < 2 { (2, 2, 8) } else { (4, 2, 6) };
-        for i in 0..sx {
-            for j in 0..sy {
-                for l in 0..sz {
-                    let t = |c: usize, s: usize| (c as f32 + 0.5) / s as f32 * 2.0 - 1.0;
-                    let local = b.center
-                        + Vector3::new(
-                            t(i, sx) * b.half_extents.x,
-                            t(j, sy) * b.half_extents.y,
-                            t(l, sz) * b.half_extents.z,
-                        );
-                    n += 1;
-                    occluded += usize::from(fs.seen(&(grasp.pose * local)) == Seen::Occluded);
-                }
-            }
-        }
+        let cells = if k < 2 { [2, 2, 8] } else { [4, 2, 6] };
+        fs.visit_box(&grasp.pose, b, cells, |d| {
+            n += 1;
+            occluded += usize::from(d.is_some_and(|d| fs.behind(d)));
+            true
+        });
     }
     occluded as f32 / n.max(1) as f32
 }
@@ -252,30 +312,14 @@ pub(crate) fn finger_occluded(
         return false;
     }
     let boxes = gripper.boxes(grasp.width_m, grasp.depth_m);
-    let t = |c: usize, s: usize| (c as f32 + 0.5) / s as f32 * 2.0 - 1.0;
     for b in [&boxes.left_finger, &boxes.right_finger] {
         let (mut occluded, mut left) = (0usize, POINTS);
-        'finger: for i in 0..2 {
-            for j in 0..2 {
-                for l in 0..4 {
-                    if occluded >= need {
-                        return true;
-                    }
-                    if occluded + left < need {
-                        break 'finger;
-                    }
-                    let local = b.center
-                        + Vector3::new(
-                            t(i, 2) * b.half_extents.x,
-                            t(j, 2) * b.half_extents.y,
-                            t(l, 4) * b.half_extents.z,
-                        );
-                    let gap = fs.hidden_gap(&(grasp.pose * local));
-                    occluded += usize::from(gap.is_some_and(|g| g <= depth_m));
-                    left -= 1;
-                }
-            }
-        }
+        fs.visit_box(&grasp.pose, b, [2, 2, 4], |d| {
+            occluded += usize::from(d.is_some_and(|d| fs.behind(d) && d.0 - d.1 <= depth_m));
+            left -= 1;
+            // decided: over the share, or short of it with every point left
+            occluded < need && occluded + left >= need
+        });
         if occluded >= need {
             return true;
         }
@@ -349,5 +393,86 @@ mod tests {
         assert_eq!(finger_at(0.95), (false, false, false));
         let pitch = estimate_pitch(10_000, 1_111, 0.006, 1.0);
         assert!((pitch - 0.002).abs() < 1e-4, "{pitch}");
+    }
+
+    /// A box's grid visited through its projected axis terms gives each
+    /// point the depths its own projection gives (same cell, depth to a
+    /// rounding), in the order of the axes, and stops when asked.
+    #[test]
+    fn a_box_grid_is_visited_as_its_points_project() {
+        let cam = Point3::new(0.0, -0.45, 0.45);
+        let mut u = crate::test_uniform(3);
+        let mut seen = Vec::new();
+        // a table and a crate on it, seen from the camera
+        for i in -60..=60 {
+            for j in -60..=60 {
+                let (x, y) = (i as f32 * 0.002, j as f32 * 0.002);
+                let z = if x.abs() < 0.03 && y.abs() < 0.03 {
+                    0.05
+                } else {
+                    0.0
+                };
+                seen.push(Point3::new(x, y, z + 0.001 * (u() - 0.5)));
+            }
+        }
+        let target: Vec<Point3<f32>> = seen.iter().filter(|p| p.z > 0.03).copied().collect();
+        let fs = FreeSpace::new(cam, &target, seen.iter(), 0.003, 2.0, 0.15, 0.003).unwrap();
+        let gripper = Gripper::default();
+        let (mut with_data, mut behind) = (0, 0);
+        for trial in 0..40 {
+            let axis = Vector3::new(u() - 0.5, u() - 0.5, u() - 0.5).normalize();
+            let rot = nalgebra::UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(axis),
+                6.0 * u(),
+            );
+            let at = Vector3::new(0.1 * (u() - 0.5), 0.1 * (u() - 0.5), 0.08 * u());
+            let pose = Isometry3::from_parts(at.into(), rot);
+            let boxes = collision_boxes(&gripper, 0.05, 0.03, 0.1, 0.0);
+            for (k, b) in boxes.iter().enumerate() {
+                let n = if k < 2 { [2, 2, 8] } else { [4, 2, 6] };
+                let mut want = Vec::new();
+                for i in 0..n[0] {
+                    for j in 0..n[1] {
+                        for l in 0..n[2] {
+                            let t = |c: usize, s: usize| (c as f32 + 0.5) / s as f32 * 2.0 - 1.0;
+                            let local = b.center
+                                + Vector3::new(
+                                    t(i, n[0]) * b.half_extents.x,
+                                    t(j, n[1]) * b.half_extents.y,
+                                    t(l, n[2]) * b.half_extents.z,
+                                );
+                            want.push(fs.depths(&(pose * local)));
+                        }
+                    }
+                }
+                let mut got = Vec::new();
+                fs.visit_box(&pose, b, n, |d| {
+                    got.push(d);
+                    true
+                });
+                assert_eq!(got.len(), want.len());
+                for (g, w) in got.iter().zip(&want) {
+                    match (g, w) {
+                        (None, None) => {}
+                        (Some((gr, gn)), Some((wr, wn))) => {
+                            assert!((gr - wr).abs() < 1e-5, "trial {trial}: {gr} vs {wr}");
+                            assert_eq!(gn, wn, "trial {trial}: another cell");
+                            with_data += 1;
+                            behind += usize::from(fs.behind((*gr, *gn)));
+                        }
+                        _ => panic!("trial {trial}: {g:?} vs {w:?}"),
+                    }
+                }
+                // stopped after the third point
+                let mut calls = 0;
+                fs.visit_box(&pose, b, n, |_| {
+                    calls += 1;
+                    calls < 3
+                });
+                assert_eq!(calls, 3);
+            }
+        }
+        // the poses put points both in front of and behind what was seen
+        assert!(with_data > 1000 && behind > 100, "{with_data} {behind}");
     }
 }
