@@ -180,7 +180,13 @@ impl FreeSpace {
     /// observation.
     #[inline]
     fn depths(&self, q: &Point3<f32>) -> Option<(f32, f32)> {
-        let (k, r) = self.cell_of(q)?;
+        self.cell_of(q).and_then(|c| self.observed(c))
+    }
+
+    /// Depth `r` in cell `k` with the nearest depth observed there; `None`
+    /// where nothing was.
+    #[inline]
+    fn observed(&self, (k, r): (usize, f32)) -> Option<(f32, f32)> {
         let near = self.near[k];
         near.is_finite().then_some((r, near))
     }
@@ -226,10 +232,8 @@ impl FreeSpace {
                         None
                     } else {
                         let inv = 1.0 / q.x;
-                        self.cell_at(q.y * inv, q.z * inv, q.x).and_then(|(k, r)| {
-                            let near = self.near[k];
-                            near.is_finite().then_some((r, near))
-                        })
+                        self.cell_at(q.y * inv, q.z * inv, q.x)
+                            .and_then(|c| self.observed(c))
                     };
                     if !f(depths) {
                         return;
@@ -251,7 +255,7 @@ impl FreeSpace {
     #[cfg(test)]
     pub(crate) fn hidden_gap(&self, q: &Point3<f32>) -> Option<f32> {
         let (r, near) = self.depths(q)?;
-        (r > near + self.tol).then_some(r - near)
+        self.behind((r, near)).then_some(r - near)
     }
 
     /// What the camera saw at `q` (see the module docs).
@@ -259,8 +263,8 @@ impl FreeSpace {
     pub(crate) fn seen(&self, q: &Point3<f32>) -> Seen {
         match self.depths(q) {
             None => Seen::NoData,
-            Some((r, near)) if r <= near + self.tol => Seen::Free,
-            Some(_) => Seen::Occluded,
+            Some(d) if self.behind(d) => Seen::Occluded,
+            Some(_) => Seen::Free,
         }
     }
 }
