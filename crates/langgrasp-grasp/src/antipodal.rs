@@ -787,8 +787,9 @@ impl SlabFilter {
     /// approach `turns` (`(c, s)`: `y = c·u + s·v`, `z = c·v − s·u`) to
     /// the front of `out`, in order; returns how many. Branch-free: every
     /// point is written, the kept ones advance the length (`out` is at
-    /// least as long as `src`). The slab tests are the ones the approach
-    /// loop makes, so it keeps the same points from the shorter list.
+    /// least as long as `src`). The slab test is [`SlabFilter::turned`],
+    /// the approach loop's own, so that loop finds the same points in the
+    /// shorter list.
     fn compact(
         &self,
         out: &mut [FamilyPoint],
@@ -806,6 +807,16 @@ impl SlabFilter {
         }
     }
 
+    /// `q`'s `y` and `z` in the hand frame of the approach turned by
+    /// `(c, s)` from the family's base, and whether it lies in that hand's
+    /// slab (the one test of both this filter and the approach loop).
+    #[inline(always)]
+    fn turned(&self, q: &FamilyPoint, c: f32, sn: f32) -> (f32, f32, bool) {
+        let yy = c * q.u + sn * q.v;
+        let zz = c * q.v - sn * q.u;
+        (yy, zz, (yy.abs() <= self.reach_y) & (zz < self.z_far))
+    }
+
     #[inline(always)]
     fn compact_n<const N: usize>(
         &self,
@@ -817,9 +828,7 @@ impl SlabFilter {
         for q in src {
             let mut slab = N == 0;
             for &(c, sn) in &turns {
-                let yy = c * q.u + sn * q.v;
-                let zz = c * q.v - sn * q.u;
-                slab |= (yy.abs() <= self.reach_y) & (zz < self.z_far);
+                slab |= self.turned(&q, c, sn).2;
             }
             out[kept] = q;
             kept += usize::from((q.x.abs() <= self.reach_x) & slab);
@@ -1211,6 +1220,9 @@ impl Prepared {
         }
         let up_lim = cfg.max_approach_up_deg.to_radians().sin();
         let cam_lim = cfg.max_camera_angle_deg.to_radians().cos();
+        // the reachability gates (the families' slab filter and the
+        // approach loop both ask)
+        let reachable = |z: &Vector3<f32>| z.dot(&s.intent.up) <= up_lim && z.dot(&ray) >= cam_lim;
         // nothing at or beyond the fingertips of a hand whose palm is in
         // front of p matters (the palm front is at most `−m`)
         let z_far = cfg.gripper.finger_length_m;
@@ -1239,7 +1251,7 @@ impl Prepared {
             // plane: most of the neighbourhood is in none of them)
             let turns: Vec<(f32, f32)> = zs
                 .iter()
-                .filter(|z| z.dot(&s.intent.up) <= up_lim && z.dot(&ray) >= cam_lim)
+                .filter(|z| reachable(z))
                 .map(|z| (z.dot(&z0), -z.dot(&y0)))
                 .collect();
             let slabs = SlabFilter {
@@ -1275,23 +1287,21 @@ impl Prepared {
             let filtered = &filtered[..kept];
             tried += zs.len();
             for z in zs {
-                // reachability gates
-                if z.dot(&s.intent.up) > up_lim || z.dot(&ray) < cam_lim {
+                if !reachable(&z) {
                     local.reject(Rejection::Unreachable);
                     continue;
                 }
                 let (c, sn) = (z.dot(&z0), -z.dot(&y0));
                 let mut kept = 0;
                 for q in filtered {
-                    let yy = c * q.u + sn * q.v;
-                    let zz = c * q.v - sn * q.u;
+                    let (yy, zz, inside) = slabs.turned(q, c, sn);
                     slab[kept] = SlabPoint {
                         x: q.x,
                         y: yy,
                         z: zz,
                         idx: q.idx,
                     };
-                    kept += usize::from((yy.abs() <= s.reach_y) & (zz < z_far));
+                    kept += usize::from(inside);
                 }
                 match self.place(cfg, s, &slab[..kept], p, x, z, ray) {
                     Ok(mut c) => {
