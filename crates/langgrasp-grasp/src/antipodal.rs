@@ -72,7 +72,14 @@
 //!    capped so that the lowest fingertip corner stays at `h ≥ clearance`:
 //!    for `z·n < 0`,
 //!    `b ≤ (h(p) + min((c ∓ (w/2 + t))·x·n) − (h_f/2)|y·n| − clearance)/(−z·n) − L`;
-//!    a grasp so capped needs only `min_support_depth_m` of depth.
+//!    a grasp so capped needs only `min_support_depth_m` of depth, and it
+//!    opens by `support_width_margin_m` instead of `width_margin_m` past
+//!    the content on the side of a jaw the camera saw (step 5): its
+//!    fingers reach down among whatever else lies on the support, where a
+//!    neighbour a little past the region's rim goes unseen, so every
+//!    millimetre of opening beyond the item is a risk. (Past a jaw not
+//!    seen, the item's hidden side, a carrot's far flank, may go on
+//!    further than step 5 allows: the full margin stays there.)
 //!    When the hand open to `W` finds no content (a neighbour, or a tilted
 //!    hand's fingertip near the support, stops it first), it starts once
 //!    more pre-shaped to the target under the pads: `c`, `w` from the
@@ -117,7 +124,11 @@
 //!    when all normals are turned by more than 70°, a box's edge), and an
 //!    unseen jaw's surface by at least 2 mm (where it lies is known only to
 //!    a voxel: a box's far face beyond the edge of its top): the hand is
-//!    opened and re-centred for that, and must still be free there.
+//!    opened and re-centred for that, with each side's margin (step 4)
+//!    past it, and must still be free there; a hand stopped by the support
+//!    stops higher by what the wider hand needs to keep its clearance
+//!    above it, if it is still deep enough (the content between the
+//!    fingers is not counted again), where any other hand is rejected.
 //! 6. **Filter.** At least `min_points` content points, fingertips at least
 //!    `min_depth_m` past the first contact, no jaw whose contact normals all
 //!    face the other jaw (`max_inner_cos`: that finger would be inside the
@@ -314,6 +325,12 @@ pub struct AntipodalConfig {
     pub clearance_m: f32,
     /// Extra opening on each side of the content, metres.
     pub width_margin_m: f32,
+    /// Extra opening past the content, on the side of a jaw the camera
+    /// saw, for a hand whose fingertips stop just above the support (an
+    /// item lying on it, closed on from above): its fingers reach down
+    /// among whatever else lies there, so it opens less beyond the item
+    /// than `width_margin_m` (kept past a jaw not seen), metres.
+    pub support_width_margin_m: f32,
     /// Approach path swept back from the palm, metres.
     pub approach_sweep_m: f32,
     /// Fit a support plane (table, shelf) under the target and treat it
@@ -417,6 +434,7 @@ impl Default for AntipodalConfig {
             friction_coef: 0.4,
             clearance_m: 0.0015,
             width_margin_m: 0.007,
+            support_width_margin_m: 0.004,
             approach_sweep_m: 0.105,
             support_plane: true,
             walls: true,
@@ -490,6 +508,7 @@ impl AntipodalConfig {
         nonneg("snap_up_deg", self.snap_up_deg)?;
         pos("friction_falloff_deg", self.friction_falloff_deg)?;
         nonneg("width_margin_m", self.width_margin_m)?;
+        nonneg("support_width_margin_m", self.support_width_margin_m)?;
         nonneg("approach_sweep_m", self.approach_sweep_m)?;
         nonneg("min_depth_m", self.min_depth_m)?;
         nonneg("support_clearance_m", self.support_clearance_m)?;
@@ -512,6 +531,12 @@ impl AntipodalConfig {
                 "must exceed clearance_m (the outermost contacts must stay clear of the fingers)",
             ));
         }
+        if self.support_width_margin_m <= self.clearance_m {
+            return Err(GraspError::config(
+                "support_width_margin_m",
+                "must exceed clearance_m (the outermost contacts must stay clear of the fingers)",
+            ));
+        }
         if self.min_depth_m >= self.gripper.finger_length_m - self.clearance_m {
             return Err(GraspError::config(
                 "min_depth_m",
@@ -520,6 +545,12 @@ impl AntipodalConfig {
         }
         if 2.0 * self.width_margin_m >= self.gripper.max_opening_m {
             return Err(GraspError::config("width_margin_m", "leaves no opening"));
+        }
+        if 2.0 * self.support_width_margin_m >= self.gripper.max_opening_m {
+            return Err(GraspError::config(
+                "support_width_margin_m",
+                "leaves no opening",
+            ));
         }
         for (name, v) in [
             ("max_approach_up_deg", self.max_approach_up_deg),
@@ -1478,7 +1509,12 @@ impl Prepared {
             if hi - lo + 2.0 * m + 2e-4 > g.max_opening_m {
                 return Err(Rejection::TooWide);
             }
-            let nw = (hi - lo + 2.0 * cfg.width_margin_m).min(g.max_opening_m);
+            let margin = if capped {
+                cfg.support_width_margin_m
+            } else {
+                cfg.width_margin_m
+            };
+            let nw = (hi - lo + 2.0 * margin).min(g.max_opening_m);
             let nc = (lo + hi) * 0.5;
             if nc == c && nw == w {
                 // settled: another pass would find the same depth and content
@@ -1533,7 +1569,7 @@ impl Prepared {
             return Err(Rejection::EdgePinch);
         }
         let tip = b + l;
-        let depth = tip - zmin;
+        let mut depth = tip - zmin;
         let need = if capped {
             cfg.min_support_depth_m
         } else if part_capped {
@@ -1625,19 +1661,18 @@ impl Prepared {
         if hi_h - lo_h + 2.0 * m > g.max_opening_m {
             return Err(Rejection::TooWide);
         }
-        let w_h = (hi_h - lo_h + 2.0 * cfg.width_margin_m)
-            .min(g.max_opening_m)
-            .max(w);
-        let c_h = 0.5 * (lo_h + hi_h);
+        let margin = |j: &JawPatch| {
+            if capped && j.observed() {
+                cfg.support_width_margin_m
+            } else {
+                cfg.width_margin_m
+            }
+        };
+        let (lo_m, hi_m) = (lo_h - margin(&jaws[0]), hi_h + margin(&jaws[1]));
+        let w_h = (hi_m - lo_m).min(g.max_opening_m).max(w);
+        let c_h = 0.5 * (lo_m + hi_m);
         if (c_h - c).abs() > 1e-4 || w_h > w + 1e-4 {
             let half_h = 0.5 * w_h;
-            let blocked = slab.iter().any(|q| {
-                let dx = (q.x - c_h).abs();
-                dx <= half_h + t + m && (q.z - m < b || (dx >= half_h - m && q.z - l - m < b))
-            });
-            if blocked {
-                return Err(Rejection::HiddenSideBlocked);
-            }
             if let Some(sp) = &self.support
                 && zn < -1e-3
             {
@@ -1645,8 +1680,23 @@ impl Prepared {
                 let min_x = ((c_h - half_x) * xn).min((c_h + half_x) * xn);
                 let b_max = (hp + min_x - fw * yn.abs() - sp.clearance_m) / -zn - l;
                 if b_max < b {
-                    return Err(Rejection::TouchesSupport);
+                    // a hand already stopped by the support stops a little
+                    // higher, as deep as it still may go; any other one
+                    // would meet the support
+                    let raised = b_max - 1e-4;
+                    if !capped || raised + l - zmin < need {
+                        return Err(Rejection::TouchesSupport);
+                    }
+                    depth -= b - raised;
+                    b = raised;
                 }
+            }
+            let blocked = slab.iter().any(|q| {
+                let dx = (q.x - c_h).abs();
+                dx <= half_h + t + m && (q.z - m < b || (dx >= half_h - m && q.z - l - m < b))
+            });
+            if blocked {
+                return Err(Rejection::HiddenSideBlocked);
             }
             c = c_h;
             w = w_h;
@@ -1921,7 +1971,8 @@ fn widened(points: &[Point3<f32>], by: f32) -> (Vector3<f32>, Vector3<f32>) {
 fn hand_reach(cfg: &AntipodalConfig) -> (f32, f32, f32) {
     let g = &cfg.gripper;
     let m = cfg.clearance_m;
-    let reach_x = g.max_opening_m * 0.5 + cfg.width_margin_m + g.finger_thickness_m + m;
+    let margin = cfg.width_margin_m.max(cfg.support_width_margin_m);
+    let reach_x = g.max_opening_m * 0.5 + margin + g.finger_thickness_m + m;
     let reach_y = g.finger_width_m * 0.5 + m;
     let reach_z = g.finger_length_m;
     let r_near = (reach_x * reach_x + reach_y * reach_y + reach_z * reach_z).sqrt();
