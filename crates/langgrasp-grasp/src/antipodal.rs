@@ -1509,12 +1509,8 @@ impl Prepared {
             if hi - lo + 2.0 * m + 2e-4 > g.max_opening_m {
                 return Err(Rejection::TooWide);
             }
-            let margin = if capped {
-                cfg.support_width_margin_m
-            } else {
-                cfg.width_margin_m
-            };
-            let nw = (hi - lo + 2.0 * margin).min(g.max_opening_m);
+            // (which jaws are seen is not known yet)
+            let nw = (hi - lo + 2.0 * side_margin(cfg, capped, true)).min(g.max_opening_m);
             let nc = (lo + hi) * 0.5;
             if nc == c && nw == w {
                 // settled: another pass would find the same depth and content
@@ -1661,13 +1657,7 @@ impl Prepared {
         if hi_h - lo_h + 2.0 * m > g.max_opening_m {
             return Err(Rejection::TooWide);
         }
-        let margin = |j: &JawPatch| {
-            if capped && j.observed() {
-                cfg.support_width_margin_m
-            } else {
-                cfg.width_margin_m
-            }
-        };
+        let margin = |j: &JawPatch| side_margin(cfg, capped, j.observed());
         let (lo_m, hi_m) = (lo_h - margin(&jaws[0]), hi_h + margin(&jaws[1]));
         let w_h = (hi_m - lo_m).min(g.max_opening_m).max(w);
         let c_h = 0.5 * (lo_m + hi_m);
@@ -1842,6 +1832,17 @@ impl Prepared {
 /// The score of a contact whose normal makes a cosine `cos` with the
 /// contact line: 1 up to `atan μ − friction_margin_deg`, falling linearly to
 /// 0 at `atan μ + friction_falloff_deg`.
+/// The opening past the content on one side (step 4):
+/// `support_width_margin_m` for a hand stopped by the support on a side
+/// whose jaw the camera saw, `width_margin_m` otherwise.
+fn side_margin(cfg: &AntipodalConfig, capped: bool, seen: bool) -> f32 {
+    if capped && seen {
+        cfg.support_width_margin_m
+    } else {
+        cfg.width_margin_m
+    }
+}
+
 fn friction_score(cfg: &AntipodalConfig) -> impl Fn(f32) -> f32 + use<> {
     let fric = cfg.friction_coef.atan();
     let full = (fric - cfg.friction_margin_deg.to_radians()).max(0.0);

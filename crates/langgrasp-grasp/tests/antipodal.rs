@@ -476,29 +476,12 @@ fn thin_item_on_a_noisy_table_is_grasped_above_the_table() {
     let gripper = Gripper::default();
     for (i, g) in grasps.iter().take(5).enumerate() {
         // every corner of the swept boxes stays above the true table
-        let boxes = langgrasp_grasp::collision_boxes(
-            &gripper,
-            g.width_m,
-            g.depth_m,
-            cfg.approach_sweep_m,
-            0.0,
-        );
-        for b in &boxes {
-            for k in 0..8 {
-                let s = |bit: i32| if k & bit == 0 { -1.0 } else { 1.0 };
-                let corner = b.center.coords
-                    + Vector3::new(
-                        s(1) * b.half_extents.x,
-                        s(2) * b.half_extents.y,
-                        s(4) * b.half_extents.z,
-                    );
-                let w = g.pose * Point3::from(corner);
-                assert!(
-                    w.z > 0.0005,
-                    "grasp {i}: gripper corner at z = {} ({corner:?}) of {g:?}",
-                    w.z
-                );
-            }
+        for w in swept_corners(g, &gripper, cfg.approach_sweep_m) {
+            assert!(
+                w.z > 0.0005,
+                "grasp {i}: gripper corner at z = {} ({w:?}) of {g:?}",
+                w.z
+            );
         }
         // pen points between the fingers
         assert!(
@@ -948,15 +931,12 @@ fn an_unseen_jaw_gets_room_for_the_face_it_did_not_see() {
     }
 }
 
-/// A 2.4 × 1.6 cm bar 12 cm long lying on a table (a knife's handle), seen
-/// from the camera with the table around it; of its long sides, the one
-/// turned away was not seen. The best hands come from above and stop with
-/// their fingertips just above the table, among whatever else lies on it:
-/// past the side that was seen they open `support_width_margin_m`, not the
-/// larger `width_margin_m`; past the unseen side they keep the full margin
-/// (and 2 mm more, for where that side lies).
-#[test]
-fn a_hand_stopped_by_the_support_opens_less_past_a_side_it_saw() {
+/// A 2.4 × 1.6 cm bar 12 cm long (a knife's handle) lying on a table
+/// turned `tilt_deg` about the bar's axis (positive: up toward the bar's
+/// side turned away from the camera), seen with the table around it:
+/// the localization, the bar's centre, the direction across it toward the
+/// unseen side, and the table's normal.
+fn bar_on_table(tilt_deg: f32) -> (Localization, Point3<f32>, Vector3<f32>, Vector3<f32>) {
     let a = 25f32.to_radians();
     let ew = Vector3::new(a.cos(), a.sin(), 0.0);
     let el = Vector3::new(-a.sin(), a.cos(), 0.0);
@@ -971,13 +951,59 @@ fn a_hand_stopped_by_the_support_opens_less_past_a_side_it_saw() {
         .copied()
         .filter(|p| (p - c).dot(&ew).abs() < 0.03 && (p - c).dot(&el).abs() < 0.08)
         .collect();
+    let tilt = nalgebra::Rotation3::from_axis_angle(
+        &nalgebra::Unit::new_normalize(el),
+        -tilt_deg.to_radians(),
+    );
+    let turn =
+        |pts: &[Point3<f32>]| PointCloud::from_points(pts.iter().map(|p| tilt * p).collect());
+    let (bar, table, near) = (turn(&bar.points), turn(&table.points), turn(&near));
     let mut region = bar.clone();
-    region.points.extend_from_slice(&near);
+    region.points.extend_from_slice(&near.points);
     let loc = Localization {
         region,
         context: Some(merge(&[&bar, &table])),
         target: Some((0..bar.len() as u32).collect()),
     };
+    (loc, tilt * c, tilt * ew, tilt * Vector3::z())
+}
+
+/// The hands from straight above closing square across the bar of
+/// [`bar_on_table`], each with its room past the bar's seen and unseen
+/// sides.
+fn square_across_bar(
+    grasps: &[langgrasp_core::Grasp],
+    c: Point3<f32>,
+    ew: Vector3<f32>,
+) -> Vec<(&langgrasp_core::Grasp, f32, f32)> {
+    let square: Vec<_> = grasps
+        .iter()
+        .filter(|g| {
+            g.approach().dot(&Vector3::z()) < -0.99 && g.closing_axis().dot(&ew).abs() > 0.99
+        })
+        .map(|g| {
+            let centre = (g.center() - c).dot(&ew);
+            let half = g.width_m * 0.5 * g.closing_axis().dot(&ew).abs();
+            (g, half - centre - 0.012, centre + half - 0.012)
+        })
+        .collect();
+    assert!(
+        square.len() >= 2,
+        "{} top-down hands square across",
+        square.len()
+    );
+    square
+}
+
+/// The bar of [`bar_on_table`] on a level table: the best hands come from
+/// above and stop with their fingertips just above the table, among
+/// whatever else lies on it: past the side that was seen they open
+/// `support_width_margin_m`, not the larger `width_margin_m`; past the
+/// unseen side they keep the full margin (and 2 mm more, for where that
+/// side lies).
+#[test]
+fn a_hand_stopped_by_the_support_opens_less_past_a_side_it_saw() {
+    let (loc, c, ew, _) = bar_on_table(0.0);
     // (room past the seen side, room past the unseen side) of each top-down
     // hand closing square across the bar
     let rooms = |support_width_margin_m: f32| -> Vec<(f32, f32)> {
@@ -989,26 +1015,15 @@ fn a_hand_stopped_by_the_support_opens_less_past_a_side_it_saw() {
             .unwrap()
             .detect(&loc, &intent("bar"))
             .unwrap();
-        let square: Vec<(f32, f32)> = grasps
-            .iter()
-            .filter(|g| {
-                g.approach().dot(&Vector3::z()) < -0.99 && g.closing_axis().dot(&ew).abs() > 0.99
-            })
-            .map(|g| {
+        square_across_bar(&grasps, c, ew)
+            .into_iter()
+            .map(|(g, seen, unseen)| {
                 // fingertips just above the table
                 let tip = g.center() + g.approach() * g.depth_m;
                 assert!(tip.z < 0.006, "fingertips at {}: {g:?}", tip.z);
-                let centre = (g.center() - c).dot(&ew);
-                let half = g.width_m * 0.5 * g.closing_axis().dot(&ew).abs();
-                (half - centre - 0.012, centre + half - 0.012)
+                (seen, unseen)
             })
-            .collect();
-        assert!(
-            square.len() >= 2,
-            "{} top-down hands square across",
-            square.len()
-        );
-        square
+            .collect()
     };
     let cfg = AntipodalConfig::default();
     let (swm, wm) = (cfg.support_width_margin_m, cfg.width_margin_m);
@@ -1023,88 +1038,30 @@ fn a_hand_stopped_by_the_support_opens_less_past_a_side_it_saw() {
     }
 }
 
-/// The bar of `a_hand_stopped_by_the_support_opens_less_past_a_side_it_saw`
-/// on a table tilted 4° up toward its unseen side (`up` is still
-/// vertical): a hand from straight above, widened past that side, would
-/// bring the fingertip there under the clearance; it stops that much
-/// higher instead, and is still found.
+/// The bar of [`bar_on_table`] on a table tilted 4° up toward its unseen
+/// side (`up` is still vertical): a hand from straight above, widened past
+/// that side, would bring the fingertip there under the clearance; it
+/// stops that much higher instead, and is still found.
 #[test]
 fn a_widened_hand_on_a_tilted_support_stops_higher() {
-    let a = 25f32.to_radians();
-    let ew = Vector3::new(a.cos(), a.sin(), 0.0);
-    let el = Vector3::new(-a.sin(), a.cos(), 0.0);
-    let c = Point3::new(0.0, 0.0, 0.008);
-    let bar = box_surface(c, [ew, el, Vector3::z()], [0.012, 0.06, 0.008], 0.002);
-    let table = plane_z(0.0, (-0.2, 0.2), (-0.2, 0.2), 0.003);
-    let near: Vec<Point3<f32>> = table
-        .points
-        .iter()
-        .copied()
-        .filter(|p| (p - c).dot(&ew).abs() < 0.03 && (p - c).dot(&el).abs() < 0.08)
-        .collect();
-    // tilted about the bar's axis: the +ew side (turned away from the
-    // camera) goes up
-    let tilt = nalgebra::Rotation3::from_axis_angle(
-        &nalgebra::Unit::new_normalize(el),
-        -4f32.to_radians(),
-    );
-    let turn =
-        |pts: &[Point3<f32>]| PointCloud::from_points(pts.iter().map(|p| tilt * p).collect());
-    let (bar, table, near) = (turn(&bar.points), turn(&table.points), turn(&near));
-    let (n, ew) = (tilt * Vector3::z(), tilt * ew);
+    let (loc, c, ew, n) = bar_on_table(4.0);
     assert!(ew.z > 0.06);
-    let mut region = bar.clone();
-    region.points.extend_from_slice(&near.points);
-    let loc = Localization {
-        region,
-        context: Some(merge(&[&bar, &table])),
-        target: Some((0..bar.len() as u32).collect()),
-    };
     let cfg = AntipodalConfig::default();
     let grasps = detector().detect(&loc, &intent("bar")).unwrap();
     let gripper = Gripper::default();
-    let square: Vec<_> = grasps
-        .iter()
-        .filter(|g| {
-            g.approach().dot(&Vector3::z()) < -0.99 && g.closing_axis().dot(&ew).abs() > 0.99
-        })
-        .collect();
-    assert!(
-        square.len() >= 2,
-        "{} top-down hands square across",
-        square.len()
-    );
-    for g in square {
+    for (g, _, unseen) in square_across_bar(&grasps, c, ew) {
         // past the unseen side the full margin, and every corner of the
         // swept gripper the clearance above the tilted table
-        let centre = (g.center() - tilt * c).dot(&ew);
-        let half = g.width_m * 0.5 * g.closing_axis().dot(&ew).abs();
         assert!(
-            centre + half - 0.012 > cfg.width_margin_m + 0.0015,
-            "unseen side: {g:?}"
+            unseen > cfg.width_margin_m + 0.0015,
+            "unseen side {unseen}: {g:?}"
         );
-        let boxes = langgrasp_grasp::collision_boxes(
-            &gripper,
-            g.width_m,
-            g.depth_m,
-            cfg.approach_sweep_m,
-            0.0,
-        );
-        for b in &boxes {
-            for k in 0..8 {
-                let s = |bit: i32| if k & bit == 0 { -1.0 } else { 1.0 };
-                let corner = b.center.coords
-                    + Vector3::new(
-                        s(1) * b.half_extents.x,
-                        s(2) * b.half_extents.y,
-                        s(4) * b.half_extents.z,
-                    );
-                let h = (g.pose * Point3::from(corner)).coords.dot(&n);
-                assert!(
-                    h > cfg.support_clearance_m - 2e-4,
-                    "corner {h} above the table: {g:?}"
-                );
-            }
+        for w in swept_corners(g, &gripper, cfg.approach_sweep_m) {
+            let h = w.coords.dot(&n);
+            assert!(
+                h > cfg.support_clearance_m - 2e-4,
+                "corner {h} above the table: {g:?}"
+            );
         }
     }
 }

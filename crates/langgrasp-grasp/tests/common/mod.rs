@@ -189,3 +189,23 @@ pub fn between_fingers(g: &Grasp, gripper: &Gripper, points: &[Point3<f32>]) -> 
         .filter(|&i| b.closing_region.contains(&(inv * points[i])))
         .collect()
 }
+
+/// The corners, in the clouds' frame, of every box of the gripper at `g`
+/// swept back `sweep_m` along its approach.
+pub fn swept_corners(g: &Grasp, gripper: &Gripper, sweep_m: f32) -> Vec<Point3<f32>> {
+    let boxes = langgrasp_grasp::collision_boxes(gripper, g.width_m, g.depth_m, sweep_m, 0.0);
+    let mut corners = Vec::with_capacity(8 * boxes.len());
+    for b in &boxes {
+        for k in 0..8 {
+            let s = |bit: i32| if k & bit == 0 { -1.0 } else { 1.0 };
+            let corner = b.center.coords
+                + Vector3::new(
+                    s(1) * b.half_extents.x,
+                    s(2) * b.half_extents.y,
+                    s(4) * b.half_extents.z,
+                );
+            corners.push(g.pose * Point3::from(corner));
+        }
+    }
+    corners
+}
