@@ -1388,6 +1388,16 @@ impl Prepared {
             ),
             None => (0.0, 0.0, 0.0, 0.0),
         };
+        // the deepest palm front of a hand centred at `c`, opened to
+        // `2·half`, that keeps its fingertips' lowest corner `clearance`
+        // above the support (a hand approaching it)
+        let support_cap = |c: f32, half: f32| {
+            self.support.as_ref().filter(|_| zn < -1e-3).map(|sp| {
+                let half_x = half + t;
+                let min_x = ((c - half_x) * xn).min((c + half_x) * xn);
+                (hp + min_x - fw * yn.abs() - sp.clearance_m) / -zn - l
+            })
+        };
         // a hand opened wide may meet a neighbour (or, tilted, the support)
         // before it reaches a thin item: once, start again pre-shaped to the
         // target seen under the pads
@@ -1405,16 +1415,12 @@ impl Prepared {
             });
             b = lim - 1e-4;
             capped = false;
-            if let Some(sp) = &self.support {
+            if let Some(cap) = support_cap(c, half) {
                 // the fingertips' lowest corner stays `clearance` above the plane
-                let half_x = half + t;
-                let min_x = ((c - half_x) * xn).min((c + half_x) * xn);
-                if zn < -1e-3 {
-                    let b_max = (hp + min_x - fw * yn.abs() - sp.clearance_m) / -zn - l - 1e-4;
-                    if b_max < b {
-                        b = b_max;
-                        capped = true;
-                    }
+                let b_max = cap - 1e-4;
+                if b_max < b {
+                    b = b_max;
+                    capped = true;
                 }
             }
             // (the depth is checked once the hand has narrowed: a narrower
@@ -1663,23 +1669,18 @@ impl Prepared {
         let c_h = 0.5 * (lo_m + hi_m);
         if (c_h - c).abs() > 1e-4 || w_h > w + 1e-4 {
             let half_h = 0.5 * w_h;
-            if let Some(sp) = &self.support
-                && zn < -1e-3
+            if let Some(cap) = support_cap(c_h, half_h)
+                && cap < b
             {
-                let half_x = half_h + t;
-                let min_x = ((c_h - half_x) * xn).min((c_h + half_x) * xn);
-                let b_max = (hp + min_x - fw * yn.abs() - sp.clearance_m) / -zn - l;
-                if b_max < b {
-                    // a hand already stopped by the support stops a little
-                    // higher, as deep as it still may go; any other one
-                    // would meet the support
-                    let raised = b_max - 1e-4;
-                    if !capped || raised + l - zmin < need {
-                        return Err(Rejection::TouchesSupport);
-                    }
-                    depth -= b - raised;
-                    b = raised;
+                // a hand already stopped by the support stops a little
+                // higher (as the deepening caps it), as deep as it still
+                // may go; any other one would meet the support
+                let raised = cap - 1e-4;
+                if !capped || raised + l - zmin < need {
+                    return Err(Rejection::TouchesSupport);
                 }
+                depth -= b - raised;
+                b = raised;
             }
             let blocked = slab.iter().any(|q| {
                 let dx = (q.x - c_h).abs();
